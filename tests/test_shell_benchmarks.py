@@ -12,9 +12,8 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from shellwave.verify import REGISTRY
 from shellwave.verify import benchmarks
 
-# Work in progress (issue 3): these cases are written but not yet verified end to end, so the
-# whole file is kept out of `make test` until they are (run: pytest -m slow tests/test_shell_benchmarks.py).
-pytestmark = [pytest.mark.parallel, pytest.mark.slow]
+# "test" levels run in make test (serial and 2 ranks); the "full" levels are slow (~15 min serial).
+pytestmark = pytest.mark.parallel
 
 CASES = ["shell-strip-roll", "shell-cantilever-moment", "shell-scordelis-lo", "shell-pinched-hemisphere",
          "shell-slit-annulus", "shell-cip-penalty"]

@@ -61,7 +61,7 @@ class Case:
 
 
 REGISTRY: dict[str, Case] = {}
-_MODULES = ("eigen", "telegraph", "fronts", "arrival", "shells")
+_MODULES = ("eigen", "telegraph", "fronts", "arrival", "shells", "benchmarks")
 
 
 def case(name: str, description: str, sweep: Callable | None = None):

@@ -1,6 +1,4 @@
-"""WORK IN PROGRESS (issue 3; not registered in `shellwave verify` yet).
-
-Koiter shell benchmarks with exact or published references (MODEL.md §1.1, §4).
+"""Koiter shell benchmarks with exact or published references (MODEL.md §1.1, §4).
 
 Cases (all collective; point values are allreduced, so every rank returns the same result):
 
@@ -11,6 +9,10 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
   Error: max over all deformed nodes of | |x - c|_xz - R | / R, c = (0, ·, R) — a circle
   through the clamped end tangent to e_x there, so a rotation leak at the clamp counts too.
   Tests the clamped edge (u = 0 by Dirichlet, rotation by the weak ``clamped`` term).
+  L = 1, b = 0.1, t = 0.05, ν = 0.3; κ̄L = π/2 ("test"), 2π ("full"). The exact answer does
+  not depend on t, the error constant does (membrane locking of P2 in this bending-dominated
+  state): at h = 0.05, κ̄L = 2π the relative error is 6 %, 0.8 %, 0.33 %, 0.12 % for
+  t = 0.01, 0.03, 0.05, 0.1 (measured).
 * "shell-cantilever-moment": Sze, Liu & Lo (2004) problem 3.2: L = 12, b = 1, h = 0.1,
   E = 1.2e6, ν = 0, end moment M = λ M_max, M_max = 2πEI/L = 50π/3 (EI = E b h³/12 = 100).
   The moment is the conservative ``edge_moments`` load m = M/b per length about -e_y on the
@@ -18,10 +20,10 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
   Sze's reference is the inextensible elastica: a circle of radius R = EI/M, tip (u_x, u_z)
   = (R sin(L/R) - L, R(1 - cos(L/R))). This Koiter energy adds a small axial compression
   (its b contains the stretch), (tκ)²/12, and a curvature (tκ)²/4 higher: its exact solution
-  (``cantilever_koiter``) is a circle too. Error: max over λ ∈ {0.05, 0.25, 0.5, 1} of
+  (``cantilever_koiter``) is a circle too. Error: max over λ ∈ {0.05, 0.25, 0.5, 1} ("full") of
   |u_tip - Koiter exact| / L at the finest mesh (u_tip at the node (L, 0, 0)); the elastica
   deviation (→ 4.6e-4 L at λ = 1 as h → 0, the model difference) is in the details and must
-  stay below 2e-3 L at the finest mesh.
+  stay below 2e-3 L at the finest mesh. "test" stops at λ = 0.5 (the end turned by π).
 * "shell-scordelis-lo": R = 25, L = 50, 40°, t = 0.25, E = 4.32e8, ν = 0, self-weight 90 per
   area (-90 e_z), diaphragms u_x = u_z = 0 on the curved ends, u_y = 0 at the crown (0, 0, R)
   on the y = 0 symmetry line (removes the axial translation, carries no reaction by
@@ -44,10 +46,10 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
   clamped (u = 0 + weak rotation term), line force q = 0.8 per length in +z on slit_loaded at
   the full load, path-followed. References at the full load: w = 13.891 (tip_inner, point A)
   and 17.528 (tip_outer, B). Too slow for "test" (a 542-triangle mesh needs ~10 load steps
-  and ~150 Newton iterations, 35 s): "test" follows the coarse mesh to P/P_max = 0.1 and
-  compares with our own finer-mesh (size 0.5) values at that load, stored below — a
-  regression check of the path, not an external reference; "full" is the comparison with
-  Sze at the full load.
+  and ~150 Newton iterations, 35 s at -O1): "test" follows the coarse mesh to P/P_max = 0.05
+  and compares with our own finer-mesh (size 0.5) values at that load, stored below (the
+  "full" run recomputes them) — a regression check of the path start, not an external
+  reference; "full" is the comparison with Sze at the full load.
 * "shell-cip-penalty": the CIP penalty β ∈ {10, 20, 40, 80} (a Constant, no recompile):
   spread of the Scordelis–Lo deflection and of the strip-roll error. The roof spread is of
   the size of the discretisation error (the penalty stiffens the hinges) and shrinks with
@@ -57,9 +59,10 @@ Solver conventions. Nonlinear solves use full Newton steps (line search "basic")
 default "bt" line search on ‖F‖ crawls (49 iterations per step measured on the strip)
 because a good Newton step of a thin shell first raises the membrane residual; for the same
 reason PETSc's divergence test (‖F‖ > 1e4 ‖F₀‖) is switched off. Convergence: ‖F‖ < atol
-(scaled with the load) or ‖δu‖ < 1e-10 ‖u‖. Load paths: ``_load_path`` (secant predictor,
-step doubling after easy steps, halving on failure); the counts of load steps and Newton
-iterations (failed attempts included) are in the details.
+(scaled with the load) or ‖δu‖ < 1e-10 ‖u‖. Load paths: ``_load_path`` (step doubling after
+easy steps, halving on failure; a secant predictor for the roll only); the counts of load
+steps and Newton iterations (failed attempts separately) are in the details. Linear
+benchmarks (Scordelis–Lo, hemisphere) use one Newton step from u = 0 ("ksponly").
 
 Compile cost: each distinct form costs a 1–3 min JIT, so the cases share four variants:
 strip (rest curvature + clamped + edge moment: roll, cantilever and the CIP strip part),
@@ -133,8 +136,8 @@ def _load_path(sh: KoiterShell, apply, targets, *, ds0: float, ds_max: float = 1
     """Follow the parameter s from 0 through ``targets`` (each hit exactly; ``apply(s)`` sets
     the problem at s). Each Newton solve starts from the last converged state (``predictor``:
     from the secant extrapolation u_k + (Δs/Δs_prev)(u_k - u_{k-1}) instead — measured worse
-    for the rotation-dominated cantilever, 132 vs 96 iterations, and no better for the slit
-    annulus: extrapolating displacements of a rotating shell stretches it). The step doubles
+    for the moment-loaded cantilever, 132 + 25 failed vs 96 iterations, no better for the slit
+    annulus, 297 vs 300, but much better for the strip roll: 92 vs 215 + 50 failed). The step doubles
     (≤ ds_max) after a solve with ≤ grow_its Newton iterations and halves on a failure
     (restart from the last converged state, at most max_cuts cuts in a row).
     ``at_target(s)`` is called at every target. Returns step/iteration counts."""
@@ -224,7 +227,10 @@ def _roll(size: float, kL: float, *, beta: float = 20.0) -> dict:
 
     def apply(s):
         kappa.value = s * k_end
-    stats = _load_path(sh, apply, [1.0], ds0=min(1.0, (math.pi / 8) / kL), ds_max=min(1.0, (math.pi / 2) / kL))
+    # the secant predictor helps here (the rolled states are a smooth family in κ̄; without
+    # it a step of π/8 at κ̄L = 1.75π already takes 29 iterations, measured)
+    stats = _load_path(sh, apply, [1.0], ds0=min(1.0, (math.pi / 4) / kL), ds_max=min(1.0, (math.pi / 2) / kL),
+                       predictor=True)
     out = roll_error(sh, 1.0 / k_end)
     tip = _point_u(sh, _point_dofs(sh.V, surf.points["tip"])) + surf.points["tip"]
     R = 1.0 / k_end
@@ -235,7 +241,7 @@ def _roll(size: float, kL: float, *, beta: float = 20.0) -> dict:
     return out
 
 
-_ROLL_LEVELS = {"test": dict(kL=math.pi, sizes=(0.05, 0.025), tol=1e-4),
+_ROLL_LEVELS = {"test": dict(kL=math.pi / 2, sizes=(0.05, 0.025), tol=1e-5),
                 "full": dict(kL=2 * math.pi, sizes=(0.05, 0.025, 0.0125), tol=3e-5)}
 
 
@@ -255,7 +261,7 @@ def _strip_roll_case(level: str) -> CaseResult:
 CANT = dict(length=12.0, b=1.0, material=Material(Y=1.2e6, h=0.1, nu=0.0))
 CANT_EI = 1.2e6 * 1.0 * 0.1**3 / 12            # = 100
 CANT_MMAX = 2 * math.pi * CANT_EI / 12.0        # = 50π/3
-CANT_LOADS = (0.05, 0.25, 0.5, 1.0)
+CANT_LOADS = (0.05, 0.25, 0.5, 1.0)  # "full"; "test" stops at 0.5 (the end turned by π)
 
 
 def cantilever_exact(lam: float) -> tuple[float, float]:
@@ -291,7 +297,7 @@ def cantilever_koiter(lam: float) -> tuple[float, float, float]:
     return math.sin(phi) / kappa - L, (1 - math.cos(phi)) / kappa, eps
 
 
-def _cantilever(size: float) -> dict:
+def _cantilever(size: float, loads=CANT_LOADS) -> dict:
     p = CANT
     sh, _, m, surf = strip_shell(size, length=p["length"], b=p["b"], material=p["material"],
                                  atol=1e-9 * CANT_MMAX, prefix="cant_")
@@ -314,21 +320,22 @@ def _cantilever(size: float) -> dict:
     def apply(s):
         sh.load_factor.value = s
     # the end turns by 2π λ: ≤ 2π/3 per step keeps the incremental rotation measure far from ±π
-    stats = _load_path(sh, apply, CANT_LOADS, ds0=0.05, ds_max=1 / 3, grow_its=14, at_target=record)
+    stats = _load_path(sh, apply, loads, ds0=0.05, ds_max=1 / 3, grow_its=14, at_target=record)
     return {"size": size, "h": _h(sh.mesh), "cells": _ncells(sh.mesh), "loads": rows,
             "error": max(r["error"] for r in rows), "steps": stats["steps"], "newton": stats["newton"],
             "failed_newton": stats["failed_newton"], "newton_per_step": stats["newton_per_step"],
             "solve_s": time.perf_counter() - t0, "setup_s": sh.setup_time}
 
 
-_CANT_LEVELS = {"test": dict(sizes=(0.5, 0.25), tol=2e-3), "full": dict(sizes=(0.5, 0.25, 0.125), tol=2e-4)}
+_CANT_LEVELS = {"test": dict(sizes=(0.5, 0.25), loads=CANT_LOADS[:3], tol=1e-3),
+                "full": dict(sizes=(0.5, 0.25, 0.125), loads=CANT_LOADS, tol=2e-4)}
 CANT_ELASTICA_TOL = 2e-3  # |u_tip - elastica| / L at the finest mesh (model difference 4.6e-4)
 
 
 def _cantilever_case(level: str) -> CaseResult:
     t0 = time.perf_counter()
     lv = _CANT_LEVELS[level]
-    runs = [_cantilever(s) for s in lv["sizes"]]
+    runs = [_cantilever(s, lv["loads"]) for s in lv["sizes"]]
     order = observed_order([r["h"] for r in runs], [r["loads"][-1]["error"] for r in runs])
     err = runs[-1]["error"]
     elastica = max(r["elastica_error"] for r in runs[-1]["loads"])
@@ -466,8 +473,8 @@ ANN = dict(Ri=6.0, Ro=10.0)
 ANN_MAT = Material(Y=2.1e7, h=0.03, nu=0.0)
 ANN_Q = 0.8
 ANN_REF = {"tip_inner": 13.891, "tip_outer": 17.528}
-# our own values at P/P_max = 0.1, mesh size 0.5 (2000 triangles), for the "test" check
-ANN_PARTIAL = {"load": 0.1, "size": 0.5, "tip_inner": 4.2478, "tip_outer": 5.8421}
+# our own values at P/P_max = 0.05, mesh size 0.5 (2000 triangles), for the "test" check
+ANN_PARTIAL = {"load": 0.05, "size": 0.5, "tip_inner": 2.43871, "tip_outer": 3.35019}
 
 
 def _annulus(size: float, targets) -> dict:
@@ -505,7 +512,7 @@ def _annulus_case(level: str) -> CaseResult:
                           wall=time.perf_counter() - t0,
                           details={"check": "partial load vs our size-0.5 values (regression, not Sze)",
                                    "reference": ANN_PARTIAL, "rel_errors": errs, "run": run})
-    runs = [_annulus(s, [0.1, 0.25, 0.5, 0.75, 1.0]) for s in (1.0, 0.5)]
+    runs = [_annulus(s, [0.05, 0.1, 0.25, 0.5, 0.75, 1.0]) for s in (1.0, 0.5)]
     for r in runs:
         row = r["loads"][-1]
         r["rel_errors"] = {k: abs(row[k] - v) / v for k, v in ANN_REF.items()}
@@ -518,7 +525,7 @@ def _annulus_case(level: str) -> CaseResult:
 # --------------------------------------------------------------------------- CIP penalty
 
 BETAS = (10.0, 20.0, 40.0, 80.0)
-_CIP_LEVELS = {"test": dict(roof=1.75, strip=0.05, kL=math.pi / 2, tol=0.01),
+_CIP_LEVELS = {"test": dict(roof=1.75, strip=None, kL=None, tol=0.01),
                "full": dict(roof=0.6, strip=0.025, kL=math.pi, tol=0.005)}
 
 
@@ -527,7 +534,8 @@ def _cip_case(level: str) -> CaseResult:
 
     Error: the larger relative spread (max - min over β) of the Scordelis–Lo deflection
     (relative to 0.3006) and of the strip-roll radius error (relative to R); tolerance well
-    below the Scordelis–Lo 1 % (0.5 % at "full"). Measured roof spreads over β ∈ [10, 80] on
+    below the Scordelis–Lo 1 % (0.5 % at "full"). "test": the roof only (mesh 1.75); "full":
+    the roof at 0.6 and the roll (κ̄L = π, size 0.025). Measured roof spreads over β ∈ [10, 80] on
     the mesh sizes 2.5 / 1.75 / 1.25 / 1.0 / 0.8 / 0.6: 2.4 / 0.25 / 0.67 / 0.43 / 0.02 / 0.16 %
     (irregular with the unstructured meshes, shrinking overall); the penalty stiffens,
     nearly linearly in β. So β is not negligible against the discretisation error (ratio
@@ -548,6 +556,12 @@ def _cip_case(level: str) -> CaseResult:
     roof_disc = abs(roof[20.0] - ROOF_REF) / ROOF_REF
     sub = [roof[b] for b in BETAS if b <= 40.0]
 
+    det = {"betas": BETAS, "roof_size": lv["roof"], "roof_w": roof, "roof_spread": roof_spread,
+           "roof_spread_beta_10_40": (max(sub) - min(sub)) / ROOF_REF, "roof_discretisation_error": roof_disc,
+           "roof_spread_over_discretisation": roof_spread / roof_disc}
+    if lv["strip"] is None:  # "test": the roof only (the strip roll is insensitive, see "full")
+        return CaseResult("shell-cip-penalty", error=float(roof_spread), tolerance=lv["tol"],
+                          wall=time.perf_counter() - t0, details=det)
     p = ROLL
     st, kappa, _, _ = strip_shell(lv["strip"], length=p["length"], b=p["b"], material=p["material"])
     k_end = lv["kL"] / p["length"]
@@ -558,20 +572,16 @@ def _cip_case(level: str) -> CaseResult:
 
         def apply(s):
             kappa.value = s * k_end
-        stats = _load_path(st, apply, [1.0], ds0=min(1.0, (math.pi / 8) / lv["kL"]),
-                           ds_max=min(1.0, (math.pi / 2) / lv["kL"]))
+        stats = _load_path(st, apply, [1.0], ds0=min(1.0, (math.pi / 4) / lv["kL"]),
+                           ds_max=min(1.0, (math.pi / 2) / lv["kL"]), predictor=True)
         roll[beta] = roll_error(st, 1.0 / k_end)["error"]
         newton[beta] = stats["newton"]
     roll_spread = max(roll.values()) - min(roll.values())
     err = max(roof_spread, roll_spread)
+    det.update({"strip_size": lv["strip"], "strip_kL": lv["kL"], "roll_error": roll, "roll_spread": roll_spread,
+                "roll_spread_over_error": roll_spread / roll[20.0], "roll_newton": newton})
     return CaseResult("shell-cip-penalty", error=float(err), tolerance=lv["tol"], wall=time.perf_counter() - t0,
-                      details={"betas": BETAS, "roof_size": lv["roof"], "roof_w": roof, "roof_spread": roof_spread,
-                               "roof_spread_beta_10_40": (max(sub) - min(sub)) / ROOF_REF,
-                               "roof_discretisation_error": roof_disc,
-                               "roof_spread_over_discretisation": roof_spread / roof_disc,
-                               "strip_size": lv["strip"], "strip_kL": lv["kL"], "roll_error": roll,
-                               "roll_spread": roll_spread, "roll_spread_over_error": roll_spread / roll[20.0],
-                               "roll_newton": newton})
+                      details=det)
 
 
 case("shell-strip-roll", "strip with rest curvature rolls into the cylinder R = 1/κ̄ (clamped edge), h-order")(
