@@ -220,6 +220,22 @@ class SurfaceChemistry:
             raise InputError("chemistry.scheme: leapfrog assumes a fixed geometry; use 'cn' for coupled runs")
         self._integrator.geometry_changed()
 
+    def set_dt(self, dt: float) -> None:
+        """Change the step (step cutting in the coupled driver); not for leapfrog."""
+        if self.scheme == "leapfrog":
+            raise InputError("chemistry.scheme: leapfrog has a fixed (CFL-bound) step; use 'cn' to allow step cutting")
+        self._integrator.set_dt(dt)
+
+    def snapshot(self) -> dict:
+        """Local state (c, second field, t, multistep history): restore() returns to it exactly."""
+        return {"c": self.c.x.array.copy(), "second": self.second.x.array.copy(), "t": self.t,
+                "history": self._integrator.history() if self.scheme != "leapfrog" else {}}
+
+    def restore(self, snap: dict) -> None:
+        self.set_fields(snap["c"], snap["second"], snap["t"])
+        if self.scheme != "leapfrog":
+            self._integrator.restore_history(snap["history"])
+
     def total(self) -> float:
         """Total concentration ∫ c dA on the current surface."""
         local = fem.assemble_scalar(self._total_form)

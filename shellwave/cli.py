@@ -1,6 +1,7 @@
 """The ``shellwave`` command line.
 
     shellwave run [SCENE|FILE] [--set section.key=value ...] [--out DIR] [-- PETSc options]
+    shellwave run --resume DIR
     shellwave scenes
     shellwave mesh KIND --size H [--order 2] [--R ...] -o meshes/NAME.msh
     shellwave verify [CASE ...] [--list] [--level test|full] [--json FILE] [--report DIR]
@@ -46,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
     r.add_argument("--out", default=None, help="output folder (default: results/<scene>-NNN)")
     r.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out folder")
+    r.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR from its last checkpoint (same number of ranks)")
 
     sub.add_parser("scenes", help="list the built-in scenes")
 
@@ -89,8 +92,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             from shellwave import scenes, simulation
-            scene = scenes.load(args.scene, args.overrides)
-            out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)
+            if args.resume:
+                if args.scene or args.overrides or args.out:
+                    raise InputError("--resume: give only the run folder (the scene is stored in its checkpoint)")
+                out = simulation.run(None, resume=args.resume, comm=comm)
+            else:
+                scene = scenes.load(args.scene, args.overrides)
+                out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)
             if comm.rank == 0:
                 print(f"output: {out}")
         elif args.command == "scenes":

@@ -1,6 +1,8 @@
 """Scenes: validated run configurations (TOML files or built-in dictionaries).
 
-A scene has the sections [mesh], [chemistry], [time], [output] and [petsc]. Every key is
+A scene has the sections [mesh], [chemistry], [time], [output] and [petsc], and for an
+active shell [shell] and [coupling] (without [shell] the surface is rigid and no shell is
+built). Every key is
 checked: an unknown key, a wrong type or an out-of-range value raises ``InputError`` with
 one line naming ``section.key`` and what is allowed (like Gusto's configuration objects).
 ``--set section.key=value`` overrides are parsed as TOML values and validated the same way.
@@ -132,13 +134,46 @@ class ChemistrySection(Section):
 
 
 @dataclass
+class ShellSection(Section):
+    """Koiter shell material and activation. ``mu_V`` is in units of Y h / ℓ⁴ and
+    ``viscosity`` (η/Δt) in units of Y h / ℓ², ℓ the scene's length (sphere R, cube L,
+    prism edge a), so the paper's table values go in as they are (μ_V = 24 for the oocytes)."""
+    _name = "shell"
+    Y: float = _spec(1.0, lo=0.0, lo_open=True)
+    h: float = _spec(0.05, lo=0.0, lo_open=True)
+    nu: float = _spec(0.33, lo=-0.99, hi=0.49)
+    A_C: float = _spec(0.0, lo=-10.0, hi=10.0)
+    A_I: float = _spec(0.0, lo=-100.0, hi=100.0)
+    mu_V: float = _spec(0.0, lo=0.0)
+    degree: int = _spec(2, lo=1, hi=2)
+    beta: float = _spec(20.0, lo=1.0, hi=1000.0)
+    quadrature_degree: int = _spec(4, lo=2, hi=8)
+    viscosity: float = _spec(0.0, lo=0.0)
+    pins: str = _spec("auto", choices=("auto", "none"))
+    perturbation: float = _spec(0.0, lo=0.0, hi=0.1)
+
+
+@dataclass
+class CouplingSection(Section):
+    _name = "coupling"
+    mode: str = _spec("sensitive", choices=("sensitive", "insensitive"))
+    splitting: str = _spec("strang", choices=("strang", "lie"))
+    refresh_its: int = _spec(8, lo=1, hi=100)
+    max_cuts: int = _spec(4, lo=0, hi=12)
+    shell_rtol: float = _spec(1e-5, lo=0.0, lo_open=True, hi=0.1)
+    start_steps: int = _spec(4, lo=1, hi=100)
+
+
+@dataclass
 class TimeSection(Section):
     _name = "time"
     dt: float = _spec(0.01, lo=0.0, lo_open=True)
     t_end: float = _spec(1.0, lo=0.0, lo_open=True)
+    crossings: float = _spec(0.0, lo=0.0, doc="if > 0: t_end = crossings × (largest distance from the origin)/γ")
+    checkpoint_every: int = _spec(0, lo=0)
 
     def validate(self) -> None:
-        if self.dt > self.t_end:
+        if self.crossings == 0.0 and self.dt > self.t_end:
             raise InputError(f"time.dt: {self.dt} must be <= time.t_end = {self.t_end}")
 
 
@@ -150,7 +185,7 @@ class OutputSection(Section):
     xdmf: bool = True
 
     def validate(self) -> None:
-        allowed = ("c", "v", "w")
+        allowed = ("c", "v", "w", "u")
         if not isinstance(self.fields, list) or any(f not in allowed for f in self.fields):
             raise InputError(f"output.fields: {self.fields!r}; allowed entries: {', '.join(allowed)}")
 
@@ -164,14 +199,26 @@ class Scene:
     time: TimeSection
     output: OutputSection
     petsc: dict[str, Any]
+    shell: ShellSection | None = None
+    coupling: CouplingSection | None = None
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "description": self.description,
-                **{s: getattr(self, s).as_dict() for s in ("mesh", "chemistry", "time", "output")},
-                "petsc": self.petsc}
+        d = {"name": self.name, "description": self.description,
+             **{s: getattr(self, s).as_dict() for s in ("mesh", "chemistry", "time", "output")},
+             "petsc": self.petsc}
+        if self.shell is not None:
+            d["shell"], d["coupling"] = self.shell.as_dict(), self.coupling.as_dict()
+        return d
+
+    @property
+    def length(self) -> float:
+        """The scene's length ℓ (sphere R, cube L, prism edge a; else 1)."""
+        m = self.mesh
+        return float(m.R or m.L or m.a or 1.0)
 
 
-SECTIONS = {"mesh": MeshSection, "chemistry": ChemistrySection, "time": TimeSection, "output": OutputSection}
+SECTIONS = {"mesh": MeshSection, "chemistry": ChemistrySection, "time": TimeSection, "output": OutputSection,
+            "shell": ShellSection, "coupling": CouplingSection}
 TOP_KEYS = {"name", "description", "petsc", *SECTIONS}
 
 
@@ -185,8 +232,13 @@ def from_dict(data: dict) -> Scene:
     chem = ChemistrySection.from_dict(data.get("chemistry", {}))
     out = OutputSection.from_dict(data.get("output", {}))
     second = "v" if chem.model == "telegraph" else "w"
+    has_shell = "shell" in data
+    if "coupling" in data and not has_shell:
+        raise InputError("coupling: a [coupling] section needs a [shell] section (a rigid surface has no coupling)")
     for f in out.fields:
-        if f not in ("c", second):
+        if f == "u" and not has_shell:
+            raise InputError("output.fields: 'u' (displacement) needs a [shell] section")
+        if f not in ("c", second, "u"):
             raise InputError(f"output.fields: '{f}' is not a field of the {chem.model} model (has c, {second})")
     name = data.get("name", "scene")
     if not isinstance(name, str) or not name:
@@ -194,7 +246,9 @@ def from_dict(data: dict) -> Scene:
     return Scene(name=name, description=str(data.get("description", "")),
                  mesh=MeshSection.from_dict(data.get("mesh", {})), chemistry=chem,
                  time=TimeSection.from_dict(data.get("time", {})), output=out,
-                 petsc={str(k): v for k, v in petsc.items()})
+                 petsc={str(k): v for k, v in petsc.items()},
+                 shell=ShellSection.from_dict(data["shell"]) if has_shell else None,
+                 coupling=CouplingSection.from_dict(data.get("coupling", {})) if has_shell else None)
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -222,7 +276,7 @@ BUILTIN: dict[str, dict] = {
     "telegraph-sphere": {
         "name": "telegraph-sphere",
         "description": "Telegraph wave from the north pole of a rigid unit sphere, refocusing at the antipode "
-                       "(default scene until the coupled scenes land).",
+                       "(a rigid surface: no shell is built).",
         "mesh": {"kind": "sphere", "R": 1.0, "size": 0.08, "order": 2},
         "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn",
                       "origin": "pole", "sigma": 0.15},
@@ -240,7 +294,57 @@ BUILTIN: dict[str, dict] = {
     },
 }
 
-DEFAULT_SCENE = "telegraph-sphere"
+_OOCYTE = {
+    "mesh": {"kind": "sphere", "R": 1.0, "size": 0.15, "order": 2},
+    "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn",
+                  "origin": "pole", "sigma": 0.2},
+    "coupling": {"mode": "sensitive", "splitting": "strang"},
+    "time": {"dt": 0.04, "crossings": 1.0},
+    "output": {"every": 4, "fields": ["c", "u"]},
+}
+
+
+def _scene(name, description, base, **sections):
+    d = copy.deepcopy(base)
+    for sec, vals in sections.items():
+        d.setdefault(sec, {}).update(vals)
+    return {"name": name, "description": description, **d}
+
+
+BUILTIN["starfish"] = _scene(
+    "starfish", "Fig. 1b: contraction wave on a starfish oocyte (sphere, A_C = A_I = 0.5, μ_V = 24 Yh/R⁴, "
+    "h/R = 0.05), one pole-to-pole crossing (default scene, coarse)", _OOCYTE,
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.5, "A_I": 0.5, "mu_V": 24.0})
+BUILTIN["ascidian"] = _scene(
+    "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
+    "h/R = 0.05), one crossing", _OOCYTE,
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0})
+
+_FACETED = {
+    "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn", "sigma": 0.06},
+    "shell": {"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.0, "A_I": 0.3, "mu_V": 0.0},
+    "coupling": {"mode": "sensitive", "splitting": "strang"},
+    "time": {"dt": 0.01, "crossings": 1.0},
+    "output": {"every": 10, "fields": ["c", "u"]},
+}
+for _kind, _mesh, _origins in (
+        ("cube", {"kind": "cube", "L": 1.0, "size": 0.06, "order": 2},
+         {"face": "face_centre", "edge": "edge_midpoint", "vertex": "vertex"}),
+        ("prism", {"kind": "prism", "a": 1.0, "length": 1.0, "size": 0.06, "order": 2},
+         {"face": "face_centre", "edge": "edge_midpoint", "vertex": "vertex"})):
+    for _where, _pt in _origins.items():
+        BUILTIN[f"{_kind}-{_where}"] = _scene(
+            f"{_kind}-{_where}", f"Fig. 2: wave on a {_kind} (side L = 20h, A_C = 1, A_I = 0.3) started at a "
+            f"{_where} ({_pt}); arrival vs geodesic/γ, refocusing on the opposite side",
+            _FACETED, mesh=_mesh, chemistry={"origin": _pt})
+
+BUILTIN["buckling"] = _scene(
+    "buckling", "SI: strong curvature inversion (A_I = 40: 1 - A_I c <= -10 where c >= 0.275) buckles the "
+    "sphere behind the wave; symmetry broken by a 1e-4 R bump field", _OOCYTE,
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 40.0, "mu_V": 24.0, "perturbation": 1e-4},
+    coupling={"start_steps": 16})
+
+DEFAULT_SCENE = "starfish"
 
 
 def load(name_or_path: str | None, overrides: list[str] | None = None) -> Scene:

@@ -344,6 +344,10 @@ class KoiterShell:
         set_from_options(self.snes, pre, defaults)
         self.iterations_total = 0
         self.jacobian_assemblies = 0
+        # chord mode (coupled time loops): keep the Jacobian and its LU across iterations and
+        # solves until request_jacobian() (petsc4py has no SNESSetLagJacobian)
+        self.reuse_jacobian = False
+        self._jacobian_stale = True
         self.timings = {"residual": 0.0, "jacobian": 0.0}
         self.counts = {"residual": 0, "jacobian": 0}
 
@@ -379,7 +383,14 @@ class KoiterShell:
         self._g.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         fem_petsc.set_bc(self._g, self.bcs, alpha=0.0)
 
+    def request_jacobian(self) -> None:
+        """With ``reuse_jacobian``: assemble (and so re-factorise) at the next iteration."""
+        self._jacobian_stale = True
+
     def _jacobian(self, snes, x, J, P):
+        if self.reuse_jacobian and not self._jacobian_stale:
+            return  # unchanged matrix state: the PC keeps its factorisation (a chord step)
+        self._jacobian_stale = False
         t0 = time.perf_counter()
         if J.getType() == "mffd":  # -snes_mf_operator: only the base point of the FD operator moves
             J.assemble()
@@ -467,6 +478,34 @@ def pin_points(V, pins) -> list:
                 raise InputError(f"pin at {p.tolist()}: expected one mesh node there, found {n}")
             bcs.append(fem.dirichletbc(fem.Function(Vi), dofs, V.sub(i)))
     return bcs
+
+
+def rigid_pins(mesh) -> list:
+    """A statically determinate pin set for a free closed shell, chosen from mesh nodes.
+
+    p1 (the top node, largest z): u = 0; p2 (the node farthest from p1): the two axis
+    components most perpendicular to p2 - p1 (rotations about axes ⟂ p1p2); p3 (farthest
+    from the line p1p2): the axis component along which a rotation about p1p2 moves it.
+    Six constraints, no redundancy: a self-equilibrated load (chemical activation, volume
+    penalty) gets zero reactions, so the pins remove rigid motions without biasing the shape.
+    The choice depends only on the node set, so every partition pins the same nodes.
+    """
+    comm = mesh.comm
+    X = mesh.geometry.x[: mesh.geometry.index_map().size_local]
+    allX = comm.gather(X, root=0)
+    pins = None
+    if comm.rank == 0:
+        X = np.concatenate(allX)
+        X = X[np.lexsort((X[:, 0], X[:, 1], X[:, 2]))]
+        p1 = X[-1]
+        p2 = X[np.argmax(np.linalg.norm(X - p1, axis=1))]
+        d = (p2 - p1) / np.linalg.norm(p2 - p1)
+        off = (X - p1) - np.outer((X - p1) @ d, d)
+        p3 = X[np.argmax(np.linalg.norm(off, axis=1))]
+        keep2 = tuple(sorted(int(i) for i in np.argsort(np.abs(d))[:2]))
+        move3 = np.cross(d, p3 - p1)
+        pins = [(p1.tolist(), (0, 1, 2)), (p2.tolist(), keep2), (p3.tolist(), (int(np.argmax(np.abs(move3))),))]
+    return comm.bcast(pins, root=0)
 
 
 def fix_facets(V, facet_tags, tag: int, comps=(0, 1, 2)) -> list:

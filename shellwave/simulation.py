@@ -58,8 +58,16 @@ def build_model(scene: Scene):
 
 
 def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
-        comm=MPI.COMM_WORLD, base: Path = Path("results")) -> Path:
-    """Run ``scene``; returns the output folder (same on every rank)."""
+        comm=MPI.COMM_WORLD, base: Path = Path("results"), resume: str | Path | None = None) -> Path:
+    """Run ``scene``; returns the output folder (same on every rank).
+
+    A scene with a [shell] section runs the coupled driver (shellwave.coupled_run); without
+    one the surface is rigid and no shell is built."""
+    if resume is not None or scene.shell is not None:
+        from shellwave.coupled_run import run_coupled
+        return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume)
+    if scene.time.crossings > 0:
+        raise InputError("time.crossings: only for shell scenes; give time.t_end")
     wall0 = time.perf_counter()
     phases = Phases()
     outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)

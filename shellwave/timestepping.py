@@ -136,6 +136,15 @@ class ImplicitTS:
         """The forms' coefficients changed (e.g. a new displacement): rebuild the Jacobian."""
         self._last_shift = None
 
+    def set_dt(self, dt: float) -> None:
+        self.ts.setTimeStep(dt)
+
+    def history(self) -> dict:
+        return {}
+
+    def restore_history(self, h: dict) -> None:
+        pass
+
     # -- PETSc callbacks -----------------------------------------------------------------
     def _load(self, x, f: fem.Function) -> None:
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -222,6 +231,20 @@ class IMEXBDF2:
 
     def geometry_changed(self) -> None:
         self._order = None
+
+    def set_dt(self, dt: float) -> None:
+        if dt != self.dt:
+            self.dt, self._order, self.steps = dt, None, 0  # restart BDF2 with an Euler step
+
+    def history(self) -> dict:
+        """yⁿ⁻¹, R(yⁿ⁻¹) and the step count (what a restart needs to continue BDF2 exactly)."""
+        return {"x_prev": self.x_prev.getArray().copy(), "r_prev": self.r_prev.getArray().copy(),
+                "steps": self.steps}
+
+    def restore_history(self, h: dict) -> None:
+        self.x_prev.getArray()[:] = h["x_prev"]
+        self.r_prev.getArray()[:] = h["r_prev"]
+        self.steps = int(h["steps"])
 
     def _operator(self, order: int) -> None:
         a = 1.0 / self.dt if order == 1 else 1.5 / self.dt

@@ -1,0 +1,308 @@
+"""Run a scene with an active shell: build only what it uses, advance, write, checkpoint.
+
+Output folder (besides what shellwave.simulation writes for rigid scenes):
+
+    fields.xdmf          c (and v/w, u if asked) at output times; u is the shell's equilibrium
+                         for the written c (open in ParaView, "Warp By Vector" with u)
+    shape.csv            per output time: total c, volume error, centroid, max |u|, deviation
+                         from rotational symmetry about the origin axis
+    kymograph.csv        per output time: radius of mean curvature per reference polar-angle bin
+                         (closed surfaces; the paper's Fig. 1c)
+    checkpoint/          state of the last checkpoint (``shellwave run --resume DIR``)
+
+A resumed run continues in the same folder and writes its fields to
+``fields-resume-NNNNNN.xdmf`` (nothing written before is replaced).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from dolfinx import fem
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from shellwave import scenes as scenes_mod
+from shellwave import shape
+from shellwave.chemistry import gaussian_pulse
+from shellwave.coupling import CoupledShell, CouplingOptions
+from shellwave.diagnostics import ArrivalTimes
+from shellwave.errors import InputError, SolverError
+from shellwave.geodesics import distance_function, origin_point, resolve_method
+from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
+from shellwave.scenes import Scene
+from shellwave.shell import Material, ShellOptions, pin_points, rigid_pins
+from shellwave.simulation import Phases, build_model, build_surface, _h
+
+log = logging.getLogger("shellwave")
+
+
+def build_coupled(scene: Scene, surface) -> CoupledShell:
+    """The CoupledShell of a scene: volume term only if μ_V > 0, viscous term only if η > 0,
+    deformed-metric chemistry only in sensitive mode."""
+    sh, cp, ch = scene.shell, scene.coupling, scene.chemistry
+    ell = scene.length
+    mat = Material(Y=sh.Y, h=sh.h, nu=sh.nu)
+    if sh.mu_V > 0 and not surface.closed:
+        raise InputError("shell.mu_V: the volume penalty needs a closed surface; set it to 0")
+    if sh.pins == "auto":
+        if not surface.closed:
+            raise InputError("shell.pins: 'auto' (rigid-mode pins) needs a closed surface")
+        bcs = lambda V: pin_points(V, rigid_pins(surface.mesh))  # noqa: E731
+    else:
+        if sh.viscosity == 0:
+            raise InputError("shell.pins: 'none' leaves the rigid modes free; set shell.viscosity > 0")
+        bcs = ()
+    opts = ShellOptions(degree=sh.degree, beta=sh.beta, quadrature_degree=sh.quadrature_degree,
+                        volume_penalty=sh.mu_V * mat.Y * mat.h / ell**4,
+                        viscosity=sh.viscosity * mat.Y * mat.h / ell**2,
+                        petsc_options={k[len("shell_"):]: v for k, v in scene.petsc.items() if k.startswith("shell_")})
+    chem_petsc = {k[len("chem_"):]: v for k, v in scene.petsc.items() if k.startswith("chem_")}
+    return CoupledShell(surface.mesh, build_model(scene), mat, A_C=sh.A_C, A_I=sh.A_I, dt=scene.time.dt, length=ell,
+                        options=CouplingOptions(mode=cp.mode, splitting=cp.splitting, refresh_its=cp.refresh_its,
+                                                max_cuts=cp.max_cuts, shell_rtol=cp.shell_rtol),
+                        shell_options=opts, bcs=bcs,
+                        chem_kwargs=dict(degree=ch.degree, scheme=ch.scheme or None, petsc_options=chem_petsc))
+
+
+def _perturb(cs: CoupledShell, amplitude: float, ell: float) -> None:
+    """A smooth, partition-independent normal bump field (symmetry breaking for buckling)."""
+    if amplitude == 0:
+        return
+    X = cs.shell.V.tabulate_dof_coordinates() / ell
+    xi = np.sin(5.1 * X[:, 0] + 1.3) * np.cos(4.3 * X[:, 1] - 0.7) * np.sin(3.7 * X[:, 2] + 2.1)
+    nrm = X / np.maximum(np.linalg.norm(X, axis=1, keepdims=True), 1e-12)
+    cs.shell.u.x.array[:] += (amplitude * ell * xi[:, None] * nrm).ravel()
+
+
+def active_terms(cs: CoupledShell) -> list[str]:
+    from shellwave.simulation import active_terms as chem_terms
+    return chem_terms(cs.chem) + [f"shell: {t}" for t in cs.shell.terms] + [
+        f"coupling: {cs.opt.mode}, {cs.opt.splitting if cs.opt.mode == 'sensitive' else 'one-way'}"]
+
+
+# -- checkpoints -----------------------------------------------------------------------------
+def _node_hash(cs: CoupledShell) -> str:
+    X = cs.shell.V.tabulate_dof_coordinates()
+    return hashlib.sha1(np.round(X, 10).tobytes()).hexdigest()
+
+
+def save_checkpoint(outdir: Path, cs: CoupledShell, arrival: ArrivalTimes, meta: dict, comm) -> None:
+    ck = outdir / "checkpoint"
+    if comm.rank == 0:
+        ck.mkdir(exist_ok=True)
+    comm.barrier()
+    snap = cs.snapshot()
+    arrays = {"c": snap["chem"]["c"], "second": snap["chem"]["second"], "u": snap["u"], "u_old": snap["u_old"],
+              "arr_crossing": arrival.crossing, "arr_peak": arrival.peak, "arr_peak_value": arrival.peak_value,
+              "arr_t": np.array(arrival._t), "arr_c": np.array(arrival._c)}
+    if snap["c_old"] is not None:
+        arrays["c_old"] = snap["c_old"]
+    if "u_prev" in snap:
+        arrays["u_prev"] = snap["u_prev"]
+    for k, v in snap["chem"]["history"].items():
+        arrays[f"hist_{k}"] = np.asarray(v)
+    tmp = ck / f"rank{comm.rank}.tmp.npz"
+    np.savez(tmp, node_hash=np.array(_node_hash(cs)), **arrays)
+    os.replace(tmp, ck / f"rank{comm.rank}.npz")
+    comm.barrier()
+    write_json(comm, ck / "meta.json", {**meta, "t": snap["chem"]["t"], "ranks": comm.size,
+                                        "stats": cs.stats})
+
+
+def load_checkpoint(resume: Path, comm) -> tuple[dict, dict]:
+    ck = Path(resume) / "checkpoint"
+    meta_p = ck / "meta.json"
+    if not meta_p.is_file():
+        raise InputError(f"--resume: '{resume}' has no checkpoint (checkpoint/meta.json)")
+    meta = json.loads(meta_p.read_text())
+    if meta["ranks"] != comm.size:
+        raise InputError(f"--resume: the checkpoint was written by {meta['ranks']} rank(s); "
+                         f"resume with mpiexec -n {meta['ranks']}")
+    data = dict(np.load(ck / f"rank{comm.rank}.npz"))
+    return meta, data
+
+
+def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data: dict) -> None:
+    if str(data["node_hash"]) != _node_hash(cs):
+        raise InputError("--resume: the mesh partition differs from the checkpoint's (same scene and ranks needed)")
+    hist = {k[5:]: data[k] for k in data if k.startswith("hist_")}
+    snap = {"chem": {"c": data["c"], "second": data["second"], "t": meta["t"], "history": hist},
+            "u": data["u"], "u_old": data["u_old"], "c_old": data.get("c_old")}
+    if "u_prev" in data:
+        snap["u_prev"] = data["u_prev"]
+    cs.restore(snap)
+    arrival.crossing[:], arrival.peak[:], arrival.peak_value[:] = data["arr_crossing"], data["arr_peak"], data["arr_peak_value"]
+    arrival._t, arrival._c = list(data["arr_t"]), list(data["arr_c"])
+    for k, v in meta["stats"].items():
+        cs.stats[k] = v
+
+
+# -- the run -----------------------------------------------------------------------------------
+def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=MPI.COMM_WORLD,
+                base: Path = Path("results"), resume=None) -> Path:
+    wall0 = time.perf_counter()
+    PETSc.Log.begin()
+    phases = Phases()
+    meta = data = None
+    if resume is not None:
+        meta, data = load_checkpoint(Path(resume), comm)
+        scene = scenes_mod.from_dict(meta["scene"])
+        outdir = Path(resume)
+    else:
+        outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
+    if scene.shell is None:
+        raise InputError("--resume: the checkpointed scene has no shell")
+
+    t0 = time.perf_counter()
+    surface = build_surface(scene, comm)
+    phases.add("mesh", time.perf_counter() - t0)
+    ch = scene.chemistry
+    p0 = origin_point(surface, ch.origin)
+    method = resolve_method(surface, ch.distance)
+    dist = distance_function(surface, p0, method)
+
+    t0 = time.perf_counter()
+    cs = build_coupled(scene, surface)
+    phases.add("setup", time.perf_counter() - t0)
+    model = cs.model
+    gamma = model.gamma
+    c0, v0 = gaussian_pulse(dist, sigma=ch.sigma, C0=ch.C0, gamma=gamma if model.name == "telegraph" else None)
+    cs.chem.set_initial(c0, v0)
+
+    X_nodes, _ = shape.owned_nodes(cs.shell.V)
+    t_end = scene.time.t_end
+    if scene.time.crossings > 0:
+        dmax = comm.allreduce(float(np.max(dist(X_nodes.T))) if len(X_nodes) else 0.0, op=MPI.MAX)
+        t_end = scene.time.crossings * dmax / gamma
+    dt = scene.time.dt
+    nsteps = max(1, round(t_end / dt))
+    arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)
+    closed = surface.closed
+    centre_ref = shape.centroid(X_nodes, comm)
+    nbins = max(16, int(math.pi * scene.length / scene.mesh.size))
+    rows, shape_rows, kymo_rows = [], [], []
+    step0 = 0
+    if meta is None:
+        t0 = time.perf_counter()
+        _perturb(cs, scene.shell.perturbation, scene.length)
+        cs.start(steps=scene.coupling.start_steps)
+        phases.add("start", time.perf_counter() - t0)
+        arrival.update(0.0, cs.chem.c.x.array)
+        rows.append([0.0, float(cs.chem.c.x.petsc_vec.max()[1]), 0, 0])
+        fields_name = "fields.xdmf"
+    else:
+        restore_checkpoint(cs, arrival, meta, data)
+        step0, rows, shape_rows, kymo_rows = meta["step"], meta["rows"], meta["shape_rows"], meta["kymo_rows"]
+        fields_name = f"fields-resume-{step0:06d}.xdmf"
+        log.info("resuming %s at step %d, t=%.6g", outdir, step0, meta["t"])
+
+    wanted = scene.output.fields
+    written = [f for f in (cs.chem.c, cs.chem.second) if f.name in wanted]
+    if "u" in wanted:
+        written.append(cs.shell.u)
+    writer = FieldWriter(outdir / fields_name, surface.mesh, written) if scene.output.xdmf else None
+
+    def output(n: int, t: float) -> None:
+        t1 = time.perf_counter()
+        with cs.synced():
+            if writer:
+                writer.write(t)
+            X, x = shape.owned_nodes(cs.shell.V, cs.shell.u)
+            umax = comm.allreduce(float(np.abs(cs.shell.u.x.array).max(initial=0.0)), op=MPI.MAX)
+            vol = cs.shell.volume() / cs.shell.V_bar - 1.0 if cs.shell._vol is not None else float("nan")
+            cen = shape.centroid(x, comm)
+            prof = shape.axisymmetric_profile(X, x, p0, nbins=nbins, comm=comm, centre_ref=centre_ref) if closed else None
+            spread = float(np.nanmax(prof["r_spread"])) if prof is not None else float("nan")
+            shape_rows.append([t, cs.chem.total(), vol, *cen.tolist(), umax, spread])
+            if prof is not None and surface.kind in ("sphere", "ellipsoid"):
+                kymo_rows.append([t, *shape.mean_curvature_radius(prof["rho"], prof["z"]).tolist()])
+        phases.add("output", time.perf_counter() - t1)
+
+    def meta_now(n: int) -> dict:
+        return {"scene": scene.as_dict(), "step": n, "rows": rows, "shape_rows": shape_rows, "kymo_rows": kymo_rows}
+
+    if meta is None:
+        output(0, 0.0)
+    log.info("%s: %d steps of dt=%g (t_end=%.5g) on %d cells, chemistry %d dofs, shell %d dofs, %d rank(s) -> %s",
+             scene.name, nsteps, dt, t_end, surface.mesh.topology.index_map(2).size_global, cs.chem.num_dofs,
+             cs.shell.V.dofmap.index_map.size_global * 3, comm.size, outdir)
+    every, ck_every = scene.output.every, scene.time.checkpoint_every
+    t_loop, report = time.perf_counter(), max(1, (nsteps - step0) // 20)
+    n = step0
+    try:
+        for n in range(step0 + 1, nsteps + 1):
+            its0 = cs.stats["shell_iterations"]
+            cs.step()
+            t1 = time.perf_counter()
+            arrival.update(cs.t, cs.chem.c.x.array)
+            rows.append([cs.t, float(cs.chem.c.x.petsc_vec.max()[1]), cs.stats["shell_iterations"] - its0,
+                         cs.stats["jacobian_refreshes"]])
+            phases.add("diagnostics", time.perf_counter() - t1)
+            if n % every == 0 or n == nsteps:
+                output(n, cs.t)
+            if ck_every and n % ck_every == 0:
+                t1 = time.perf_counter()
+                save_checkpoint(outdir, cs, arrival, meta_now(n), comm)
+                phases.add("checkpoint", time.perf_counter() - t1)
+            if (n - step0) % report == 0 or n == nsteps:
+                el = time.perf_counter() - t_loop
+                log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
+                         rows[-1][1], rows[-1][2], el, el / (n - step0) * (nsteps - n))
+    except SolverError as e:
+        # cs holds the last good state (the failed step was restored): keep it resumable
+        save_checkpoint(outdir, cs, arrival, meta_now(n - 1), comm)
+        if writer:
+            writer.close()
+        raise SolverError(f"{e}; last good state (step {n - 1}) saved in {outdir}/checkpoint") from None
+    loop_wall = time.perf_counter() - t_loop
+
+    t1 = time.perf_counter()
+    if writer:
+        writer.close()
+    arr_writer = FieldWriter(outdir / ("arrival.xdmf" if meta is None else f"arrival-resume-{step0:06d}.xdmf"),
+                             surface.mesh, list(arrival.as_functions()))
+    arr_writer.write(cs.t)
+    arr_writer.close()
+    write_csv(comm, outdir / "diagnostics.csv", ["t", "max_c", "shell_iterations", "jacobian_refreshes"], rows)
+    write_csv(comm, outdir / "shape.csv", ["t", "total_c", "volume_rel_error", "cx", "cy", "cz", "max_abs_u",
+                                           "rotational_asymmetry"], shape_rows)
+    if kymo_rows:
+        th = (np.arange(nbins) + 0.5) * math.pi / nbins
+        write_csv(comm, outdir / "kymograph.csv", ["t", *[f"theta={v:.5f}" for v in th]], kymo_rows)
+    phases.add("output", time.perf_counter() - t1)
+
+    pt = cs.phase_times(comm)
+    steps_run = max(1, nsteps - step0)
+    vols = [r[2] for r in shape_rows if np.isfinite(r[2])]
+    summary = {
+        "scene": scene.as_dict(),
+        "mesh": {"kind": surface.kind, "params": surface.params, "cells": surface.mesh.topology.index_map(2).size_global,
+                 "h_max": _h(surface.mesh, comm, max), "h_min": _h(surface.mesh, comm, min)},
+        "chemistry": {"model": model.name, "scheme": cs.chem.scheme, "degree": cs.chem.degree, "dofs": cs.chem.num_dofs,
+                      "origin": p0, "distance": method, "jacobian_assemblies": cs.chem.jacobian_assemblies},
+        "shell": {"dofs": cs.shell.V.dofmap.index_map.size_global * 3, "terms": cs.shell.terms, **cs.stats,
+                  "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1)},
+        "active_terms": active_terms(cs),
+        "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,
+        "t_final": cs.t,
+        "wall_time": {**phases.reduced(comm), **{f"loop_{k}": v for k, v in pt.items()},
+                      "loop": loop_wall, "per_step": loop_wall / steps_run, "total": time.perf_counter() - wall0},
+        "diagnostics": {"max_c_final": rows[-1][1], "volume_rel_error_max": max((abs(v) for v in vols), default=None),
+                        "rotational_asymmetry_max": max((r[7] for r in shape_rows if np.isfinite(r[7])), default=None),
+                        "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if kymo_rows else [])},
+        "outputs": {"fields": fields_name if writer else None, "arrival": "arrival.xdmf"},
+    }
+    # an interrupted run never wrote its summary: a resumed one writes it unless it exists
+    name = "summary.json" if not (outdir / "summary.json").exists() else f"summary-resume-{step0:06d}.json"
+    write_json(comm, outdir / name, summary)
+    log.info("wrote %s in %.1fs (loop %.1fs, %.3gs/step)", outdir, time.perf_counter() - wall0, loop_wall,
+             loop_wall / steps_run)
+    return outdir

@@ -1,0 +1,292 @@
+"""Chemo-mechanical coupling by operator splitting (MODEL.md §1.5).
+
+One coupled step of length Δt:
+
+    1. the shell is brought to equilibrium for a concentration c_g (rest geometry ā(c_g), b̄(c_g)),
+    2. the chemistry advances from tⁿ to tⁿ⁺¹ on the surface X + u (deformation-sensitive
+       mode) or on the reference surface (deformation-insensitive mode).
+
+The shell is quasi-static (τ_m ≪ τ_w): its sub-step is a projection onto equilibrium, so
+a symmetric (Strang) composition B(Δt/2) A(Δt) B(Δt/2) amounts to evaluating the geometry
+at the step's midpoint. Splittings:
+
+* "lie":    c_g = cⁿ (geometry lagged by a step; first order in Δt),
+* "strang": c_g = c^{n+1/2} extrapolated to second order: cⁿ + Δt/2 vⁿ for the telegraph
+  equation (v = c_t is part of its state), (3cⁿ − cⁿ⁻¹)/2 for FHN; second order in Δt.
+
+Either way one shell solve per step (plus one at output times, so that written u belongs to
+the written c). In insensitive mode the chemistry does not see u, nothing deformation-related
+is compiled into it, and the shell is solved at c^{n+1}.
+
+Shell solves keep the Jacobian and its LU across steps (a chord method: SNES lag -1, the
+factorisation persists) and start from the extrapolation 2uⁿ − uⁿ⁻¹. The Jacobian is refreshed
+when a solve needed more than ``refresh_its`` iterations or failed. A failure of the shell or
+of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts`` levels)
+with a log line; beyond that the step fails with the solvers' reasons.
+
+Rigid modes of a free shell are removed by the viscous increment η/(2Δt)‖u − uⁿ‖² (the
+overdamped dynamics of the paper): the activation is self-equilibrated, so the drag sums to
+zero and no rigid drift is produced; its relaxation time η/(Yh/ℓ²) is kept far below τ_w.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+from dolfinx import fem
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from shellwave.chemistry import SurfaceChemistry
+from shellwave.errors import InputError, SolverError
+from shellwave.shell import Activation, KoiterShell, Material, ShellOptions
+
+log = logging.getLogger("shellwave")
+
+MODES = ("sensitive", "insensitive")
+SPLITTINGS = ("lie", "strang")
+
+# chord method: Jacobian/LU kept across solves until refreshed by the driver; plain steps
+# (a line search on ‖F‖ needs a true Newton direction)
+CHORD = {"snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_max_it": 30, "snes_stol": 0.0,
+         "snes_divergence_tolerance": -1.0}
+
+
+@dataclass
+class CouplingOptions:
+    mode: str = "sensitive"
+    splitting: str = "strang"
+    refresh_its: int = 8        # refresh the shell Jacobian after a solve with more iterations
+    max_cuts: int = 4           # step-cut levels (Δt/2^k) before giving up
+    # a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖ (F₀: the imbalance this step's change of c
+    # left after the predictor), or below the floor shell_atol × Y h ℓ. The residual is
+    # always measured afresh, so these errors do not accumulate over steps.
+    shell_rtol: float = 1e-5
+    shell_atol: float = 1e-12
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise InputError(f"coupling.mode: '{self.mode}' is not one of {', '.join(MODES)}")
+        if self.splitting not in SPLITTINGS:
+            raise InputError(f"coupling.splitting: '{self.splitting}' is not one of {', '.join(SPLITTINGS)}")
+
+
+@dataclass
+class StepTimes:
+    """Wall time of the coupled loop by phase (seconds, local)."""
+    t: dict[str, float] = field(default_factory=lambda: {k: 0.0 for k in (
+        "chemistry", "shell_residual", "shell_jacobian", "shell_factorisation", "shell_solve", "shell_other")})
+
+
+def _event(name: str) -> float:
+    return PETSc.Log.Event(name).getPerfInfo()["time"]
+
+
+class CoupledShell:
+    """A chemistry on an active Koiter shell, advanced by operator splitting.
+
+    ``chem_kwargs`` go to SurfaceChemistry (degree, scheme, petsc_options, prefix);
+    ``shell_options`` to the KoiterShell (its petsc_options are merged over CHORD).
+    """
+
+    def __init__(self, mesh, model, material: Material, *, A_C: float, A_I: float, dt: float,
+                 length: float, options: CouplingOptions | None = None,
+                 shell_options: ShellOptions | None = None, chem_kwargs: dict | None = None, bcs=()):
+        self.opt = options or CouplingOptions()
+        self.mesh, self.model, self.dt = mesh, model, dt
+        kw = dict(chem_kwargs or {})
+        sopt = shell_options or ShellOptions()
+        sopt.petsc_options = {**CHORD, "snes_rtol": self.opt.shell_rtol,
+                              "snes_atol": self.opt.shell_atol * material.Y * material.h * length,
+                              **sopt.petsc_options}
+        degree = kw.get("degree", 1)
+        self.c_geom = fem.Function(fem.functionspace(mesh, ("Lagrange", degree)), name="c_geometry")
+        self.shell = KoiterShell(mesh, material, activation=Activation(c=self.c_geom, A_C=A_C, A_I=A_I),
+                                 options=sopt, bcs=bcs)
+        self.shell.reuse_jacobian = True
+        disp = self.shell.u if self.opt.mode == "sensitive" else None
+        self.chem = SurfaceChemistry(mesh, model, dt=dt, displacement=disp, **kw)
+        if self.chem.scheme == "leapfrog" and self.opt.mode == "sensitive":
+            raise InputError("chemistry.scheme: leapfrog assumes a fixed geometry; use 'cn' for deformation-sensitive runs")
+        self.u_old = self.shell.u.x.array.copy()   # uⁿ⁻¹ for the predictor
+        self.c_old = None                          # cⁿ⁻¹ for the FHN midpoint extrapolation
+        self.times = StepTimes()
+        self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
+                      "step_cuts": 0, "max_shell_iterations": 0}
+        self._refresh = True
+
+    # -- state ----------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.chem.t
+
+    def snapshot(self) -> dict:
+        s = {"chem": self.chem.snapshot(), "u": self.shell.u.x.array.copy(), "u_old": self.u_old.copy(),
+             "c_old": None if self.c_old is None else self.c_old.copy()}
+        if self.shell.u_prev is not None:
+            s["u_prev"] = self.shell.u_prev.x.array.copy()
+        return s
+
+    def restore(self, s: dict) -> None:
+        self.chem.restore(s["chem"])
+        self.shell.u.x.array[:] = s["u"]
+        self.u_old[:] = s["u_old"]
+        self.c_old = None if s["c_old"] is None else s["c_old"].copy()
+        if self.shell.u_prev is not None and "u_prev" in s:
+            self.shell.u_prev.x.array[:] = s["u_prev"]
+        self._geometry_changed()
+
+    def _geometry_changed(self) -> None:
+        if self.opt.mode == "sensitive":
+            self.chem.geometry_changed()
+
+    # -- shell ----------------------------------------------------------------------------
+    def equilibrate(self, c: np.ndarray, *, predict: bool = True) -> int:
+        """Shell equilibrium for the concentration array ``c`` (warm start, chord, refresh)."""
+        sh = self.shell
+        self.c_geom.x.array[:] = c
+        u_start = sh.u.x.array.copy()
+        if predict:
+            sh.u.x.array[:] = 2 * u_start - self.u_old
+        t0 = time.perf_counter()
+        ev0 = {e: _event(e) for e in ("MatLUFactorNum", "MatLUFactorSym", "MatSolve")}
+        r0, j0 = sh.timings["residual"], sh.timings["jacobian"]
+        try:
+            its = self._solve_with_refresh(u_start)
+        finally:
+            T = self.times.t
+            fact = _event("MatLUFactorNum") + _event("MatLUFactorSym") - ev0["MatLUFactorNum"] - ev0["MatLUFactorSym"]
+            solve = _event("MatSolve") - ev0["MatSolve"]
+            res, jac = sh.timings["residual"] - r0, sh.timings["jacobian"] - j0
+            T["shell_residual"] += res
+            T["shell_jacobian"] += jac
+            T["shell_factorisation"] += fact
+            T["shell_solve"] += solve
+            T["shell_other"] += time.perf_counter() - t0 - res - jac - fact - solve
+        self.u_old[:] = u_start
+        self.stats["shell_solves"] += 1
+        self.stats["shell_iterations"] += its
+        self.stats["max_shell_iterations"] = max(self.stats["max_shell_iterations"], its)
+        if its > self.opt.refresh_its:
+            self._refresh = True
+        return its
+
+    def _solve_with_refresh(self, u_start: np.ndarray) -> int:
+        """Chord on the kept LU; on failure a fresh Jacobian; then full Newton."""
+        sh = self.shell
+        u_try = sh.u.x.array.copy()
+        attempts = (["chord"] if not self._refresh else []) + ["fresh", "newton"]
+        for k, how in enumerate(attempts):
+            if how == "fresh":
+                sh.request_jacobian()
+                self.stats["jacobian_refreshes"] += 1
+            sh.reuse_jacobian = how != "newton"
+            if sh.u_prev is not None:
+                sh.u_prev.x.array[:] = u_start
+            its = sh.solve(raise_on_failure=False)
+            sh.reuse_jacobian = True
+            if its >= 0:
+                self._refresh = how == "newton"  # the kept LU is Newton's last, refresh next time
+                return its
+            from shellwave.timestepping import _reason_name
+            reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
+            sh.u.x.array[:] = u_try if k == 0 else u_start
+            if how != "newton":
+                log.info("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,
+                         attempts[k + 1])
+        sh.u.x.array[:] = u_start
+        self._refresh = True
+        raise SolverError(f"shell SNES failed at t={self.t:.6g} (chord, fresh Jacobian and Newton): {reason}")
+
+    # -- coupled step ---------------------------------------------------------------------
+    @property
+    def _midpoint(self) -> bool:
+        return self.opt.mode == "sensitive" and self.opt.splitting == "strang"
+
+    def _midpoint_concentration(self, dt: float) -> np.ndarray:
+        c = self.chem.c.x.array
+        if self.model.name == "telegraph":
+            return c + 0.5 * dt * self.chem.second.x.array
+        return c.copy() if self.c_old is None else 1.5 * c - 0.5 * self.c_old
+
+    def start(self, steps: int = 4) -> None:
+        """Equilibrium for the initial concentration (continuation in its amplitude)."""
+        from shellwave.shell import continuation
+
+        c0 = self.chem.c.x.array.copy()
+        self.shell.reuse_jacobian = False
+
+        def apply(s):
+            self.c_geom.x.array[:] = s * c0
+        try:
+            continuation(self.shell, apply, steps=steps, log=log.info)
+        finally:
+            self.shell.reuse_jacobian = True
+        self._refresh = True
+        self.u_old[:] = self.shell.u.x.array
+        self._geometry_changed()
+
+    def _raw_step(self, dt: float) -> None:
+        if self._midpoint:
+            self.equilibrate(self._midpoint_concentration(dt))
+            self._geometry_changed()
+        c_n = self.chem.c.x.array.copy()
+        t0 = time.perf_counter()
+        self.chem.step()
+        self.times.t["chemistry"] += time.perf_counter() - t0
+        self.c_old = c_n
+        if not self._midpoint:  # lie / insensitive: the geometry follows c^{n+1}
+            self.equilibrate(self.chem.c.x.array)
+            self._geometry_changed()
+
+    def step(self) -> None:
+        """Advance by Δt, cutting the step on failure (state restored, two half steps)."""
+        try:
+            self._step(self.dt, 0)
+        finally:
+            if self.chem.scheme != "leapfrog":
+                self.chem.set_dt(self.dt)
+        self.stats["steps"] += 1
+
+    def _step(self, dt: float, level: int) -> None:
+        snap = self.snapshot()
+        if self.chem.scheme != "leapfrog":
+            self.chem.set_dt(dt)
+        try:
+            self._raw_step(dt)
+        except SolverError as e:
+            self.restore(snap)
+            if level >= self.opt.max_cuts or self.chem.scheme == "leapfrog":
+                raise SolverError(f"step at t={snap['chem']['t']:.6g} failed after {level} step cuts "
+                                  f"(dt={dt:.3g}): {e}") from None
+            self.stats["step_cuts"] += 1
+            log.info("step cut: t=%.6g dt=%.3g -> %.3g (%s)", snap["chem"]["t"], dt, dt / 2, e)
+            self._step(dt / 2, level + 1)
+            self._step(dt / 2, level + 1)
+
+    @contextmanager
+    def synced(self):
+        """Inside: u is the equilibrium of the current c (for output and shape diagnostics).
+
+        Only the midpoint (Strang) splitting needs an extra solve; the state is put back
+        afterwards, so how often a run writes output does not change its trajectory."""
+        if not self._midpoint:
+            yield
+            return
+        keep = (self.shell.u.x.array.copy(), self.u_old.copy(),
+                None if self.shell.u_prev is None else self.shell.u_prev.x.array.copy())
+        self.equilibrate(self.chem.c.x.array, predict=False)
+        try:
+            yield
+        finally:
+            self.shell.u.x.array[:] = keep[0]
+            self.u_old[:] = keep[1]
+            if keep[2] is not None:
+                self.shell.u_prev.x.array[:] = keep[2]
+
+    def phase_times(self, comm=MPI.COMM_WORLD) -> dict[str, float]:
+        return {k: comm.allreduce(v, op=MPI.MAX) for k, v in self.times.t.items()}

@@ -1,0 +1,100 @@
+"""Shape diagnostics of a deformed shell (no forms compiled: all from deformed node positions).
+
+For waves started at a point p₀ of a closed surface the natural frame is the axis through
+the centroid and p₀. Nodes are binned by their *reference* polar angle θ about that axis;
+per bin we keep the mean deformed distance ρ from the axis and the mean height z along it
+(an axisymmetric profile), and the spread of the deformed radial distance |x - centre|
+around the axis (the deviation from rotational symmetry). The mean curvature of the
+profile surface of revolution follows from the meridian curve (ρ(s), z(s)):
+
+    κ₁ = ρ' z'' - z' ρ'',   κ₂ = z' / ρ   (s the arc length),   H = (κ₁ + κ₂)/2,
+
+radius of mean curvature r_H = 1/H (= R on the undeformed sphere of radius R).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+from scipy.signal import savgol_filter
+
+
+def owned_nodes(V, u=None) -> tuple[np.ndarray, np.ndarray]:
+    """Reference and deformed coordinates of the owned nodes of a vector space V."""
+    n = V.dofmap.index_map.size_local
+    X = V.tabulate_dof_coordinates()[:n]
+    x = X if u is None else X + u.x.array.reshape(-1, 3)[:n]
+    return X, x
+
+
+def centroid(x: np.ndarray, comm=MPI.COMM_WORLD) -> np.ndarray:
+    s = comm.allreduce(x.sum(axis=0))
+    return s / comm.allreduce(len(x))
+
+
+def polar_frame(p0: np.ndarray, centre: np.ndarray):
+    """Unit axis from the centre to p₀ and two unit vectors orthogonal to it."""
+    e = (np.asarray(p0, float) - centre)
+    e /= np.linalg.norm(e)
+    t = np.array([1.0, 0.0, 0.0]) if abs(e[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(e, t)
+    e1 /= np.linalg.norm(e1)
+    return e, e1, np.cross(e, e1)
+
+
+def axisymmetric_profile(X: np.ndarray, x: np.ndarray, p0, *, nbins: int, comm=MPI.COMM_WORLD,
+                         centre_ref=None) -> dict:
+    """Binned meridian profile of the deformed nodes, θ measured on the reference surface.
+
+    Returns per bin: θ (bin centre), ρ, z (deformed, in the frame of the deformed centroid
+    with the reference axis), r_spread (max over the bin's nodes of | |x - c| - r̄(θ) |, r̄
+    the profile interpolated at the node's θ, relative to the reference size), count. The deformed centroid removes a rigid translation.
+    """
+    c_ref = centroid(X, comm) if centre_ref is None else centre_ref
+    e, _, _ = polar_frame(p0, c_ref)
+    c_def = centroid(x, comm)
+    Xr = X - c_ref
+    theta = np.arccos(np.clip((Xr @ e) / np.linalg.norm(Xr, axis=1), -1.0, 1.0))
+    xr = x - c_def
+    z = xr @ e
+    rho = np.linalg.norm(xr - np.outer(z, e), axis=1)
+    r = np.linalg.norm(xr, axis=1)
+    k = np.minimum((theta / np.pi * nbins).astype(int), nbins - 1)
+    cnt = comm.allreduce(np.bincount(k, minlength=nbins))
+    sums = [comm.allreduce(np.bincount(k, weights=w, minlength=nbins)) for w in (rho, z, r)]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho_m, z_m, r_m = (s / cnt for s in sums)
+    centres = (np.arange(nbins) + 0.5) * np.pi / nbins
+    ok = cnt > 0
+    # deviation of each node from the profile at its own θ (so a steep profile inside a
+    # bin does not count as asymmetry), max over the nodes of each bin, relative to ℓ
+    dev = np.abs(r - np.interp(theta, centres[ok], r_m[ok]))
+    dmax = np.zeros(nbins)
+    np.maximum.at(dmax, k, dev)
+    dmax = comm.allreduce(dmax, op=MPI.MAX)
+    ell = comm.allreduce(float(np.max(np.linalg.norm(Xr, axis=1), initial=0.0)), op=MPI.MAX)
+    return {"theta": centres, "rho": rho_m, "z": z_m, "r": r_m, "r_spread": dmax / ell, "count": cnt}
+
+
+def mean_curvature_radius(rho: np.ndarray, z: np.ndarray, window: int = 7) -> np.ndarray:
+    """r_H = 1/H of the surface of revolution through the profile points (ρ_i, z_i), ordered
+    from the origin's pole to the opposite one; derivatives by Savitzky–Golay (cubic) in the
+    arc length, which smooths the scatter of the binned nodes."""
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(rho), np.diff(z)))])
+    ds = s[-1] / (len(s) - 1)
+    # resample uniformly in s, then differentiate
+    su = np.linspace(0.0, s[-1], len(s))
+    R, Z = np.interp(su, s, rho), np.interp(su, s, z)
+    w = max(5, window | 1)
+    R1, Z1 = (savgol_filter(a, w, 3, deriv=1, delta=ds, mode="interp") for a in (R, Z))
+    R2, Z2 = (savgol_filter(a, w, 3, deriv=2, delta=ds, mode="interp") for a in (R, Z))
+    norm = np.hypot(R1, Z1)
+    k1 = (R1 * Z2 - Z1 * R2) / norm**3
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k2 = -Z1 / (norm * R)   # z decreases from the origin pole: outward normal convention
+    near_axis = R < 0.05 * np.max(R)
+    k2[near_axis] = -k1[near_axis]  # on the axis the surface of revolution is umbilic (0/0 above)
+    H = 0.5 * (-k1 + k2)
+    with np.errstate(divide="ignore"):
+        rH = np.interp(s, su, 1.0 / H)
+    return rH
