@@ -147,7 +147,9 @@ def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data
 
 # -- the run -----------------------------------------------------------------------------------
 def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=MPI.COMM_WORLD,
-                base: Path = Path("results"), resume=None) -> Path:
+                base: Path = Path("results"), resume=None, stop_after: int | None = None) -> Path:
+    """``stop_after``: leave the loop after that many steps, as an interrupted run would
+    (the checkpoint is kept, summary and csv files are not written)."""
     wall0 = time.perf_counter()
     PETSc.Log.begin()
     phases = Phases()
@@ -186,7 +188,7 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
     nsteps = max(1, round(t_end / dt))
     arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)
     closed = surface.closed
-    centre_ref = shape.centroid(X_nodes, comm)
+    centre_ref = shape.box_centre(X_nodes, comm)
     nbins = max(16, int(math.pi * scene.length / scene.mesh.size))
     rows, shape_rows, kymo_rows = [], [], []
     step0 = 0
@@ -256,6 +258,10 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
                 el = time.perf_counter() - t_loop
                 log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
                          rows[-1][1], rows[-1][2], el, el / (n - step0) * (nsteps - n))
+            if stop_after is not None and n - step0 >= stop_after:
+                if writer:
+                    writer.close()
+                return outdir
     except SolverError as e:
         # cs holds the last good state (the failed step was restored): keep it resumable
         save_checkpoint(outdir, cs, arrival, meta_now(n - 1), comm)

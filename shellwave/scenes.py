@@ -46,7 +46,8 @@ class Section:
         """Cross-key checks (override)."""
 
     def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        # None = "not given" (TOML has no null): left out, so as_dict() round-trips through from_dict()
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
 
 
 def _check(section: str, f, value):

@@ -32,6 +32,14 @@ def centroid(x: np.ndarray, comm=MPI.COMM_WORLD) -> np.ndarray:
     return s / comm.allreduce(len(x))
 
 
+def box_centre(x: np.ndarray, comm=MPI.COMM_WORLD) -> np.ndarray:
+    """Centre of the bounding box: on the symmetry axis of a symmetric shape whatever the
+    node distribution (the node centroid is pulled by mesh non-uniformity)."""
+    lo = comm.allreduce(x.min(axis=0, initial=np.inf) if len(x) else np.full(3, np.inf), op=MPI.MIN)
+    hi = comm.allreduce(x.max(axis=0, initial=-np.inf) if len(x) else np.full(3, -np.inf), op=MPI.MAX)
+    return 0.5 * (lo + hi)
+
+
 def polar_frame(p0: np.ndarray, centre: np.ndarray):
     """Unit axis from the centre to p₀ and two unit vectors orthogonal to it."""
     e = (np.asarray(p0, float) - centre)
@@ -47,12 +55,13 @@ def axisymmetric_profile(X: np.ndarray, x: np.ndarray, p0, *, nbins: int, comm=M
     """Binned meridian profile of the deformed nodes, θ measured on the reference surface.
 
     Returns per bin: θ (bin centre), ρ, z (deformed, in the frame of the deformed centroid
-    with the reference axis), r_spread (max over the bin's nodes of | |x - c| - r̄(θ) |, r̄
-    the profile interpolated at the node's θ, relative to the reference size), count. The deformed centroid removes a rigid translation.
+    with the reference axis, centred at the deformed bounding-box centre so that a rigid
+    translation drops out), r_spread (max over the bin's nodes of | |x - c| - r̄(θ) |, r̄
+    the profile interpolated at the node's θ, relative to the reference size), count.
     """
-    c_ref = centroid(X, comm) if centre_ref is None else centre_ref
+    c_ref = box_centre(X, comm) if centre_ref is None else centre_ref
     e, _, _ = polar_frame(p0, c_ref)
-    c_def = centroid(x, comm)
+    c_def = box_centre(x, comm)
     Xr = X - c_ref
     theta = np.arccos(np.clip((Xr @ e) / np.linalg.norm(Xr, axis=1), -1.0, 1.0))
     xr = x - c_def

@@ -7,12 +7,12 @@ import numpy as np
 
 from conftest import run_cli
 
-TINY = ["--set", "mesh.size=0.3", "--set", "time.t_end=0.3", "--set", "output.every=10"]
+TINY = ["telegraph-sphere", "--set", "mesh.size=0.3", "--set", "time.t_end=0.3", "--set", "output.every=10"]
 
 
 def test_scenes_and_verify_list():
     r = run_cli("scenes")
-    assert r.returncode == 0 and "telegraph-sphere (default)" in r.stdout
+    assert r.returncode == 0 and "starfish (default)" in r.stdout and "cube-vertex" in r.stdout
     r = run_cli("verify", "--list")
     assert r.returncode == 0 and "telegraph-sphere" in r.stdout and "lb-eigen-sphere" in r.stdout
 
@@ -37,10 +37,14 @@ def test_run_writes_xdmf_and_summary(tmp_path):
 
 
 def test_bad_input_is_one_line_without_traceback(tmp_path):
-    for args, key in [(["run", "--set", "time.dt=-1"], "time.dt"),
+    for args, key in [(["run", "telegraph-sphere", "--set", "time.dt=-1"], "time.dt"),
                       (["run", "no-such-scene"], "scene"),
-                      (["run", "--set", "chemistry.origin=vertex"], "chemistry.origin"),
-                      (["run", "--set", "chemistry.scheme=leapfrog", "--set", "chemistry.degree=2"], "chemistry.degree"),
+                      (["run", "telegraph-sphere", "--set", "chemistry.origin=vertex"], "chemistry.origin"),
+                      (["run", "telegraph-sphere", "--set", "chemistry.scheme=leapfrog", "--set", "chemistry.degree=2"], "chemistry.degree"),
+                      (["run", "telegraph-sphere", "--set", "coupling.mode=sensitive"], "coupling"),
+                      (["run", "starfish", "--set", "shell.pins=none"], "shell.pins"),
+                      (["run", "starfish", "--set", "coupling.splitting=euler"], "coupling.splitting"),
+                      (["run", "--resume", "/nonexistent"], "--resume"),
                       (["mesh", "sphere", "--size", "0", "-o", str(tmp_path / "m.msh")], "size"),
                       (["verify", "no-such-case"], "verify")]:
         r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" else run_cli(*args)
@@ -50,7 +54,7 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
 
 
 def test_leapfrog_dt_above_cfl_is_refused(tmp_path):
-    r = run_cli("run", "--set", "mesh.size=0.1", "--set", "mesh.order=1", "--set", "chemistry.degree=1",
+    r = run_cli("run", "telegraph-sphere", "--set", "mesh.size=0.1", "--set", "mesh.order=1", "--set", "chemistry.degree=1",
                 "--set", "chemistry.scheme=leapfrog", "--set", "time.dt=0.2", "--out", str(tmp_path / "lf"))
     assert r.returncode == 3 and "stability bound" in r.stderr and "Traceback" not in r.stderr
 
@@ -82,7 +86,7 @@ def test_mesh_command_roundtrip(tmp_path):
     r = run_cli("mesh", "cube", "--size", "0.3", "-o", str(p))
     assert r.returncode == 2 and "exists" in r.stderr
     out = tmp_path / "run"
-    r = run_cli("run", "--set", f"mesh.file='{p}'", "--set", "chemistry.origin=vertex", "--set", "time.t_end=0.1",
+    r = run_cli("run", "telegraph-sphere", "--set", f"mesh.file='{p}'", "--set", "chemistry.origin=vertex", "--set", "time.t_end=0.1",
                 "--set", "chemistry.degree=1", "--out", str(out))
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())

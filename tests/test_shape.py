@@ -1,0 +1,32 @@
+"""Shape diagnostics: curvature of profiles of revolution, binned profiles of node sets."""
+
+import numpy as np
+import pytest
+
+from shellwave import shape
+
+
+def test_mean_curvature_radius_of_sphere_and_spheroid():
+    s = np.linspace(0, np.pi, 61)
+    r = shape.mean_curvature_radius(2 * np.sin(s), 2 * np.cos(s))
+    assert np.max(np.abs(r[3:-3] - 2)) < 5e-3
+    assert np.max(np.abs(r - 2)) < 0.03  # the poles: umbilic limit
+    t = np.linspace(0, np.pi, 201)
+    a, b = 1.0, 1.5                       # spheroid: 1/H at the equator = 2/(1/a + a/b²)
+    r = shape.mean_curvature_radius(a * np.sin(t), b * np.cos(t), window=9)
+    assert r[100] == pytest.approx(2 / (1 / a + a / b**2), rel=5e-3)
+
+
+def test_profile_of_the_undeformed_sphere(sphere_p2, comm):
+    from dolfinx import fem
+    V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 2, (3,)))
+    X, x = shape.owned_nodes(V)
+    p = shape.axisymmetric_profile(X, x, np.array([0, 0, 1.0]), nbins=16, comm=comm)
+    assert np.all(p["count"] > 0)
+    # (the node centroid would be off by 6e-4 R on this mesh; the box centre is exact)
+    assert np.max(np.abs(p["r"] - 1)) < 1e-5 and np.max(p["r_spread"]) < 1e-5
+    rH = shape.mean_curvature_radius(p["rho"], p["z"])
+    assert np.max(np.abs(rH[2:-2] - 1)) < 0.02
+    # a rigid translation changes nothing
+    p2 = shape.axisymmetric_profile(X, x + np.array([0.3, -0.1, 0.2]), np.array([0, 0, 1.0]), nbins=16, comm=comm)
+    assert np.allclose(p2["rho"], p["rho"]) and np.allclose(p2["z"], p["z"])
