@@ -23,8 +23,9 @@ def test_profile_of_the_undeformed_sphere(sphere_p2, comm):
     X, x = shape.owned_nodes(V)
     p = shape.axisymmetric_profile(X, x, np.array([0, 0, 1.0]), nbins=16, comm=comm)
     assert np.all(p["count"] > 0)
-    # (the node centroid would be off by 6e-4 R on this mesh; the box centre is exact)
-    assert np.max(np.abs(p["r"] - 1)) < 1e-5 and np.max(p["r_spread"]) < 1e-5
+    # (the node centroid would be off by 6e-4 R on this mesh; the box centre by 3e-5, as the
+    # extreme nodes need not sit at ±R)
+    assert np.max(np.abs(p["r"] - 1)) < 1e-4 and np.max(p["r_spread"]) < 1e-4
     rH = shape.mean_curvature_radius(p["rho"], p["z"])
     assert np.max(np.abs(rH[2:-2] - 1)) < 0.02
     # a rigid translation changes nothing
