@@ -188,7 +188,7 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
     nsteps = max(1, round(t_end / dt))
     arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)
     closed = surface.closed
-    centre_ref = shape.box_centre(X_nodes, comm)
+    centre_ref = shape.box_centre(X_nodes, comm) if scene.mesh.file else np.zeros(3)  # built-ins: centred at 0
     nbins = max(16, int(math.pi * scene.length / scene.mesh.size))
     rows, shape_rows, kymo_rows = [], [], []
     step0 = 0

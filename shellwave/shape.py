@@ -54,14 +54,17 @@ def axisymmetric_profile(X: np.ndarray, x: np.ndarray, p0, *, nbins: int, comm=M
                          centre_ref=None) -> dict:
     """Binned meridian profile of the deformed nodes, θ measured on the reference surface.
 
+    ``centre_ref``: the reference surface's centre (the built-in meshes are centred at the
+    origin; default: the bounding-box centre of X, which is only as exact as the extreme nodes).
+
     Returns per bin: θ (bin centre), ρ, z (deformed, in the frame of the deformed centroid
-    with the reference axis, centred at the deformed bounding-box centre so that a rigid
-    translation drops out), r_spread (max over the bin's nodes of | |x - c| - r̄(θ) |, r̄
+    with the reference axis, about the reference centre moved by the mean displacement, so
+    that a rigid translation drops out), r_spread (max over the bin's nodes of | |x - c| - r̄(θ) |, r̄
     the profile interpolated at the node's θ, relative to the reference size), count.
     """
-    c_ref = box_centre(X, comm) if centre_ref is None else centre_ref
+    c_ref = box_centre(X, comm) if centre_ref is None else np.asarray(centre_ref, float)
     e, _, _ = polar_frame(p0, c_ref)
-    c_def = box_centre(x, comm)
+    c_def = c_ref + centroid(x, comm) - centroid(X, comm)  # the mean displacement
     Xr = X - c_ref
     theta = np.arccos(np.clip((Xr @ e) / np.linalg.norm(Xr, axis=1), -1.0, 1.0))
     xr = x - c_def

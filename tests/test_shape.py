@@ -21,13 +21,12 @@ def test_profile_of_the_undeformed_sphere(sphere_p2, comm):
     from dolfinx import fem
     V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 2, (3,)))
     X, x = shape.owned_nodes(V)
-    p = shape.axisymmetric_profile(X, x, np.array([0, 0, 1.0]), nbins=16, comm=comm)
+    p = shape.axisymmetric_profile(X, x, np.array([0, 0, 1.0]), nbins=16, comm=comm, centre_ref=np.zeros(3))
     assert np.all(p["count"] > 0)
-    # (the node centroid would be off by 6e-4 R on this mesh; the box centre by 3e-5, as the
-    # extreme nodes need not sit at ±R)
-    assert np.max(np.abs(p["r"] - 1)) < 1e-4 and np.max(p["r_spread"]) < 1e-4
+    assert np.max(np.abs(p["r"] - 1)) < 1e-12 and np.max(p["r_spread"]) < 1e-12
     rH = shape.mean_curvature_radius(p["rho"], p["z"])
     assert np.max(np.abs(rH[2:-2] - 1)) < 0.02
     # a rigid translation changes nothing
-    p2 = shape.axisymmetric_profile(X, x + np.array([0.3, -0.1, 0.2]), np.array([0, 0, 1.0]), nbins=16, comm=comm)
+    p2 = shape.axisymmetric_profile(X, x + np.array([0.3, -0.1, 0.2]), np.array([0, 0, 1.0]), nbins=16, comm=comm,
+                                    centre_ref=np.zeros(3))
     assert np.allclose(p2["rho"], p["rho"]) and np.allclose(p2["z"], p["z"])
