@@ -39,7 +39,7 @@ from shellwave.geodesics import distance_function, origin_point, resolve_method
 from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.scenes import Scene
 from shellwave.shell import Material, ShellOptions, pin_points, rigid_pins
-from shellwave.simulation import Phases, build_model, build_surface, _h
+from shellwave.simulation import Phases, _h, build_model, build_surface, end_time
 
 log = logging.getLogger("shellwave")
 
@@ -180,10 +180,7 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
     cs.chem.set_initial(c0, v0)
 
     X_nodes, _ = shape.owned_nodes(cs.shell.V)
-    t_end = scene.time.t_end
-    if scene.time.crossings > 0:
-        dmax = comm.allreduce(float(np.max(dist(X_nodes.T))) if len(X_nodes) else 0.0, op=MPI.MAX)
-        t_end = scene.time.crossings * dmax / gamma
+    t_end = end_time(scene, dist, cs.chem.V)
     dt = scene.time.dt
     nsteps = max(1, round(t_end / dt))
     arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)

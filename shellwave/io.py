@@ -115,3 +115,15 @@ def _jsonable(o):
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def read_series(h5: Path, name: str) -> tuple[np.ndarray, list[float], list[np.ndarray]]:
+    """Node coordinates, times and values of one function of an XDMF/HDF5 time series
+    written by FieldWriter (serial reading, e.g. on rank 0 of a demo)."""
+    import h5py
+
+    with h5py.File(h5, "r") as f:
+        X = f["Mesh/mesh/geometry"][:]
+        g = f[f"Function/{name}"]
+        keys = sorted(g, key=lambda k: float(k.replace("_", ".")))
+        return X, [float(k.replace("_", ".")) for k in keys], [g[k][:] for k in keys]

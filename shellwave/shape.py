@@ -32,11 +32,17 @@ def centroid(x: np.ndarray, comm=MPI.COMM_WORLD) -> np.ndarray:
     return s / comm.allreduce(len(x))
 
 
+def _allreduce(a: np.ndarray, op, comm) -> np.ndarray:
+    # element-wise (the pickling allreduce would compare whole arrays for MIN/MAX)
+    a = np.ascontiguousarray(a, dtype=float).copy()
+    comm.Allreduce(MPI.IN_PLACE, a, op=op)
+    return a
+
+
 def box_centre(x: np.ndarray, comm=MPI.COMM_WORLD) -> np.ndarray:
-    """Centre of the bounding box: on the symmetry axis of a symmetric shape whatever the
-    node distribution (the node centroid is pulled by mesh non-uniformity)."""
-    lo = comm.allreduce(x.min(axis=0, initial=np.inf) if len(x) else np.full(3, np.inf), op=MPI.MIN)
-    hi = comm.allreduce(x.max(axis=0, initial=-np.inf) if len(x) else np.full(3, -np.inf), op=MPI.MAX)
+    """Centre of the bounding box (exact only as far as the extreme nodes sit on it)."""
+    lo = _allreduce(x.min(axis=0, initial=np.inf), MPI.MIN, comm)
+    hi = _allreduce(x.max(axis=0, initial=-np.inf), MPI.MAX, comm)
     return 0.5 * (lo + hi)
 
 
@@ -83,7 +89,7 @@ def axisymmetric_profile(X: np.ndarray, x: np.ndarray, p0, *, nbins: int, comm=M
     dev = np.abs(r - np.interp(theta, centres[ok], r_m[ok]))
     dmax = np.zeros(nbins)
     np.maximum.at(dmax, k, dev)
-    dmax = comm.allreduce(dmax, op=MPI.MAX)
+    dmax = _allreduce(dmax, MPI.MAX, comm)
     ell = comm.allreduce(float(np.max(np.linalg.norm(Xr, axis=1), initial=0.0)), op=MPI.MAX)
     return {"theta": centres, "rho": rho_m, "z": z_m, "r": r_m, "r_spread": dmax / ell, "count": cnt}
 

@@ -66,8 +66,6 @@ def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
     if resume is not None or scene.shell is not None:
         from shellwave.coupled_run import run_coupled
         return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume)
-    if scene.time.crossings > 0:
-        raise InputError("time.crossings: only for shell scenes; give time.t_end")
     wall0 = time.perf_counter()
     phases = Phases()
     outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
@@ -97,7 +95,7 @@ def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
     if writer:
         writer.write(0.0)
 
-    nsteps = max(1, round(scene.time.t_end / scene.time.dt))
+    nsteps = max(1, round(end_time(scene, dist, chem.V) / scene.time.dt))
     log.info("%s: %d steps of dt=%g on %d cells, %d dofs, %d rank(s) -> %s", scene.name, nsteps,
              scene.time.dt, surface.mesh.topology.index_map(2).size_global, chem.num_dofs, comm.size, outdir)
     t_loop = time.perf_counter()
@@ -147,6 +145,16 @@ def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
     log.info("wrote %s (fields.xdmf, arrival.xdmf, diagnostics.csv, summary.json) in %.1fs", outdir,
              time.perf_counter() - wall0)
     return outdir
+
+
+def end_time(scene: Scene, dist, V) -> float:
+    """time.t_end, or time.crossings × (largest distance from the origin)/γ."""
+    if scene.time.crossings == 0:
+        return scene.time.t_end
+    n = V.dofmap.index_map.size_local
+    X = V.tabulate_dof_coordinates()[:n]
+    dmax = V.mesh.comm.allreduce(float(np.max(dist(X.T))) if n else 0.0, op=MPI.MAX)
+    return scene.time.crossings * dmax / scene.chemistry.gamma
 
 
 def active_terms(chem: SurfaceChemistry) -> list[str]:

@@ -47,8 +47,15 @@ def test_toml_file_and_unknown_section(tmp_path):
     p.write_text('[mesh]\nkind = "cube"\nL = 2.0\n[time]\ndt = 0.1\nt_end = 1.0\n[petsc]\nchem_ksp_type = "preonly"\n')
     s = scenes.load(str(p))
     assert s.name == "wave" and s.mesh.geometry() == {"L": 2.0} and s.petsc == {"chem_ksp_type": "preonly"}
-    p.write_text("[shell]\nY = 1\n")
-    with pytest.raises(InputError, match="shell: unknown scene section"):
+    p.write_text("[ground]\nheight = 1\n")
+    with pytest.raises(InputError, match="ground: unknown scene section"):
+        scenes.load(str(p))
+    p.write_text("[shell]\nY = 2\nA_C = 0.5\n[coupling]\nmode = \"insensitive\"\n")
+    s = scenes.load(str(p))
+    assert s.shell.Y == 2.0 and s.shell.A_C == 0.5 and s.coupling.mode == "insensitive"
+    assert scenes.from_dict(s.as_dict()).as_dict() == s.as_dict()  # checkpoints store scenes this way
+    p.write_text("[shell]\nYoung = 2\n")
+    with pytest.raises(InputError, match="shell.Young: unknown key"):
         scenes.load(str(p))
     p.write_text("[mesh\n")
     with pytest.raises(InputError, match="invalid TOML"):
