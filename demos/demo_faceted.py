@@ -46,7 +46,7 @@ from shellwave.verify.arrival import refocusing_modes
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
 names = ["cube-vertex", "prism-vertex"] if quick else [f"{k}-{w}" for k in ("cube", "prism")
                                                         for w in ("face", "edge", "vertex")]
-overrides = ["mesh.size=0.25", "time.dt=0.04", "output.every=100"] if quick else ["output.every=20"]
+overrides = ["mesh.size=0.25", "chemistry.sigma=0.15", "time.dt=0.04", "output.every=100"] if quick else []
 outdir = Path("results/demo_faceted")
 comm = MPI.COMM_WORLD
 

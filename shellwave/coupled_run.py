@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from dolfinx import fem
+from dolfinx.fem.petsc import assign as fem_petsc_assign
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -143,6 +144,25 @@ def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data
     arrival._t, arrival._c = list(data["arr_t"]), list(data["arr_c"])
     for k, v in meta["stats"].items():
         cs.stats[k] = v
+
+
+def _residual_plus_solve(cs: CoupledShell, comm) -> float:
+    """Wall time of one shell residual assembly + one solve with the kept LU (the unit the
+    coupled step is measured in; median of 3)."""
+    sh = cs.shell
+    pc = sh.snes.getKSP().getPC()  # the LU kept by the chord iteration
+    x, b = sh.x.duplicate(), sh.b.duplicate()
+    fem_petsc_assign(sh.u, x)
+    ts = []
+    for _ in range(3):
+        comm.barrier()
+        t0 = time.perf_counter()
+        sh._residual_impl(x, b)
+        pc.apply(b, x)
+        comm.barrier()
+        ts.append(time.perf_counter() - t0)
+    fem_petsc_assign(sh.u, sh.x)
+    return float(comm.allreduce(sorted(ts)[1], op=MPI.MAX))
 
 
 # -- the run -----------------------------------------------------------------------------------
@@ -266,6 +286,7 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
             writer.close()
         raise SolverError(f"{e}; last good state (step {n - 1}) saved in {outdir}/checkpoint") from None
     loop_wall = time.perf_counter() - t_loop
+    unit = _residual_plus_solve(cs, comm)
 
     t1 = time.perf_counter()
     if writer:
@@ -297,7 +318,9 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
         "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,
         "t_final": cs.t,
         "wall_time": {**phases.reduced(comm), **{f"loop_{k}": v for k, v in pt.items()},
-                      "loop": loop_wall, "per_step": loop_wall / steps_run, "total": time.perf_counter() - wall0},
+                      "loop": loop_wall, "per_step": loop_wall / steps_run,
+                      "shell_residual_plus_lu_solve": unit, "step_over_residual_plus_solve": loop_wall / steps_run / unit,
+                      "total": time.perf_counter() - wall0},
         "diagnostics": {"max_c_final": rows[-1][1], "volume_rel_error_max": max((abs(v) for v in vols), default=None),
                         "rotational_asymmetry_max": max((r[7] for r in shape_rows if np.isfinite(r[7])), default=None),
                         "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if kymo_rows else [])},

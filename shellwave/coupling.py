@@ -53,7 +53,7 @@ SPLITTINGS = ("lie", "strang")
 # chord method: Jacobian/LU kept across solves until refreshed by the driver; plain steps
 # (a line search on ‖F‖ needs a true Newton direction)
 CHORD = {"snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_max_it": 30, "snes_stol": 0.0,
-         "snes_divergence_tolerance": -1.0}
+         "snes_divergence_tolerance": 1e300}  # (-1 means "default" in PETSc >= 3.22, not "off")
 
 
 @dataclass

@@ -315,23 +315,23 @@ def _scene(name, description, base, **sections):
 BUILTIN["starfish"] = _scene(
     "starfish", "Fig. 1b: contraction wave on a starfish oocyte (sphere, A_C = A_I = 0.5, μ_V = 24 Yh/R⁴, "
     "h/R = 0.05), one pole-to-pole crossing (default scene, coarse)", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.5, "A_I": 0.5, "mu_V": 24.0})
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.5, "A_I": 0.5, "mu_V": 24.0, "viscosity": 1e-3})
 BUILTIN["ascidian"] = _scene(
     "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
     "h/R = 0.05), one crossing", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0})
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0, "viscosity": 1e-3})
 
 _FACETED = {
-    "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn", "sigma": 0.06},
-    "shell": {"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.0, "A_I": 0.3, "mu_V": 0.0},
+    "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn", "sigma": 0.08},
+    "shell": {"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.0, "A_I": 0.3, "mu_V": 0.0, "viscosity": 1e-3},
     "coupling": {"mode": "sensitive", "splitting": "strang"},
-    "time": {"dt": 0.01, "crossings": 1.0},
+    "time": {"dt": 0.02, "crossings": 1.0},
     "output": {"every": 10, "fields": ["c", "u"]},
 }
 for _kind, _mesh, _origins in (
-        ("cube", {"kind": "cube", "L": 1.0, "size": 0.06, "order": 2},
+        ("cube", {"kind": "cube", "L": 1.0, "size": 0.08, "order": 2},
          {"face": "face_centre", "edge": "edge_midpoint", "vertex": "vertex"}),
-        ("prism", {"kind": "prism", "a": 1.0, "length": 1.0, "size": 0.06, "order": 2},
+        ("prism", {"kind": "prism", "a": 1.0, "length": 1.0, "size": 0.08, "order": 2},
          {"face": "face_centre", "edge": "edge_midpoint", "vertex": "vertex"})):
     for _where, _pt in _origins.items():
         BUILTIN[f"{_kind}-{_where}"] = _scene(
@@ -340,9 +340,10 @@ for _kind, _mesh, _origins in (
             _FACETED, mesh=_mesh, chemistry={"origin": _pt})
 
 BUILTIN["buckling"] = _scene(
-    "buckling", "SI: strong curvature inversion (A_I = 40: 1 - A_I c <= -10 where c >= 0.275) buckles the "
+    "buckling", "SI: strong curvature inversion (A_I = 11: 1 - A_I c = -10 at the pulse peak c = 1) buckles the "
     "sphere behind the wave; symmetry broken by a 1e-4 R bump field", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 40.0, "mu_V": 24.0, "perturbation": 1e-4},
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 11.0, "mu_V": 24.0, "perturbation": 1e-4,
+           "viscosity": 1e-2},
     coupling={"start_steps": 16})
 
 DEFAULT_SCENE = "starfish"

@@ -40,7 +40,8 @@ def test_run_outputs_and_terms(starfish_run):
     s = _summary(out)
     terms = s["active_terms"]
     assert "laplace-beltrami (deformed metric)" in terms and "shell: volume penalty" in terms
-    assert "recovery w" not in terms and "shell: viscous increment" not in terms and "shell: gravity" not in terms
+    assert "shell: viscous increment" in terms  # the scene's overdamped relaxation (shell.viscosity > 0)
+    assert "recovery w" not in terms and "shell: gravity" not in terms and "shell: rest curvature" not in terms
     assert s["steps"] == 6 and s["shell"]["step_cuts"] == 0
     # the volume penalty holds V at V̄ (μ_V = 24 Yh/R⁴) to a fraction of a percent here
     assert 0 < s["diagnostics"]["volume_rel_error_max"] < 5e-3
@@ -57,11 +58,12 @@ def test_run_outputs_and_terms(starfish_run):
 
 def test_scene_leaves_out_unused_terms(comm):
     """Insensitive mode compiles no deformed metric into the chemistry; μ_V = 0 builds no volume
-    forms (checked on the objects, without assembling)."""
-    scene = scenes.load("starfish", TINY + ["coupling.mode=insensitive"])
+    forms (the faceted scenes' shell variant, so no extra compile)."""
+    scene = scenes.load("starfish", TINY + ["coupling.mode=insensitive", "shell.mu_V=0"])
     cs = build_coupled(scene, build_surface(scene, comm))
     assert cs.chem.displacement is None and not cs.chem.g.deformed
-    assert cs.shell._vol is not None and cs.shell.u_prev is None
+    assert cs.shell._vol is None and "volume penalty" not in cs.shell.terms
+    assert cs.shell.u_prev is not None  # viscosity > 0 in the scene: the viscous term is built
 
 
 def test_resume_equals_uninterrupted(starfish_run, comm):
