@@ -100,6 +100,10 @@ class CoupledShell:
         self.mesh, self.model, self.dt = mesh, model, dt
         kw = dict(chem_kwargs or {})
         sopt = shell_options or ShellOptions()
+        if sopt.volume_penalty > 0:
+            # GMRES on the (frozen) rank-one-updated operator: the chord iteration needs no
+            # 1e-12 linear solves, and a stale LU makes them slow to reach
+            sopt.petsc_options = {"ksp_rtol": 1e-8, "ksp_max_it": 50, **sopt.petsc_options}
         sopt.petsc_options = {**CHORD, "snes_rtol": self.opt.shell_rtol,
                               "snes_atol": self.opt.shell_atol * material.Y * material.h * length,
                               **sopt.petsc_options}
