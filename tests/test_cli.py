@@ -42,7 +42,7 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                       (["run", "telegraph-sphere", "--set", "chemistry.origin=vertex"], "chemistry.origin"),
                       (["run", "telegraph-sphere", "--set", "chemistry.scheme=leapfrog", "--set", "chemistry.degree=2"], "chemistry.degree"),
                       (["run", "telegraph-sphere", "--set", "coupling.mode=sensitive"], "coupling"),
-                      (["run", "starfish", "--set", "shell.pins=none"], "shell.pins"),
+                      (["run", "starfish", "--set", "shell.pins=none", "--set", "shell.viscosity=0"], "shell.pins"),
                       (["run", "starfish", "--set", "coupling.splitting=euler"], "coupling.splitting"),
                       (["run", "--resume", "/nonexistent"], "--resume"),
                       (["mesh", "sphere", "--size", "0", "-o", str(tmp_path / "m.msh")], "size"),

@@ -1,0 +1,67 @@
+"""Work–precision of the coupled loop: shell tolerance and time step against error and time.
+
+    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5]
+
+The starfish scene; the reference is the run with the smallest dt and the tightest shell
+tolerance. Error measures: max |Δ r_H|/R over the kymograph (common output times), |Δ max c|
+at the end, |Δ volume error|. Splitting (lie vs strang) is part of the sweep.
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+import shellwave  # noqa: F401
+from mpi4py import MPI
+
+from shellwave import scenes
+from shellwave.coupled_run import run_coupled
+
+
+def load(out):
+    s = json.loads((out / "summary.json").read_text())
+    k = np.loadtxt(out / "kymograph.csv", delimiter=",", skiprows=1)
+    return s, k
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--size", type=float, default=0.15)
+    p.add_argument("--crossings", type=float, default=0.5)
+    p.add_argument("--out", default="results/bench-coupled-precision")
+    a = p.parse_args()
+    comm = MPI.COMM_WORLD
+    base = Path(a.out)
+    T = 0.16  # output interval (a multiple of every dt below)
+    runs = [("strang", 0.01, 1e-8), ("strang", 0.04, 1e-8), ("strang", 0.04, 1e-5), ("strang", 0.04, 1e-3),
+            ("strang", 0.04, 1e-2), ("strang", 0.02, 1e-3), ("strang", 0.08, 1e-3), ("lie", 0.04, 1e-3),
+            ("lie", 0.02, 1e-3)]
+    res = []
+    for split, dt, tol in runs:
+        name = f"{split}-dt{dt}-tol{tol:g}"
+        sc = scenes.load("starfish", [f"mesh.size={a.size}", f"time.dt={dt}", f"time.crossings={a.crossings}",
+                                      f"output.every={round(T / dt)}", f"coupling.shell_rtol={tol}",
+                                      f"coupling.splitting={split}"])
+        out = run_coupled(sc, base / name, overwrite=True, comm=comm)
+        s, k = load(out)
+        res.append((name, split, dt, tol, s, k))
+    ref = res[0]
+    rows = []
+    for name, split, dt, tol, s, k in res:
+        n = min(len(k), len(ref[5]))
+        err_k = float(np.max(np.abs(k[:n, 1:] - ref[5][:n, 1:])))
+        err_c = abs(s["diagnostics"]["max_c_final"] - ref[4]["diagnostics"]["max_c_final"])
+        rows.append({"run": name, "splitting": split, "dt": dt, "shell_rtol": tol, "loop_s": s["wall_time"]["loop"],
+                     "per_step_s": s["wall_time"]["per_step"], "ratio": s["wall_time"]["step_over_residual_plus_solve"],
+                     "shell_its_per_solve": s["shell"]["mean_iterations_per_solve"],
+                     "jacobian_refreshes": s["shell"]["jacobian_refreshes"], "kymograph_err": err_k, "max_c_err": err_c})
+    if comm.rank == 0:
+        for r in rows:
+            print(json.dumps(r))
+        (base / "precision.json").write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
