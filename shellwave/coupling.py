@@ -60,12 +60,13 @@ CHORD = {"snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_max_it"
 class CouplingOptions:
     mode: str = "sensitive"
     splitting: str = "strang"
-    refresh_its: int = 8        # refresh the shell Jacobian after a solve with more iterations
+    refresh_its: int = 8        # refresh the shell Jacobian after a solve with more iterations (or more
+                                # than half the measured cost of a refresh in iterations)
     max_cuts: int = 4           # step-cut levels (Δt/2^k) before giving up
     # a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖ (F₀: the imbalance this step's change of c
     # left after the predictor), or below the floor shell_atol × Y h ℓ. The residual is
     # always measured afresh, so these errors do not accumulate over steps.
-    shell_rtol: float = 1e-5
+    shell_rtol: float = 1e-3   # measured: kymograph change 4e-4 vs 1e-8 (dt error 1.6e-2), 38 % faster
     shell_atol: float = 1e-12
 
     def __post_init__(self):
@@ -100,10 +101,6 @@ class CoupledShell:
         self.mesh, self.model, self.dt = mesh, model, dt
         kw = dict(chem_kwargs or {})
         sopt = shell_options or ShellOptions()
-        if sopt.volume_penalty > 0:
-            # GMRES on the (frozen) rank-one-updated operator: the chord iteration needs no
-            # 1e-12 linear solves, and a stale LU makes them slow to reach
-            sopt.petsc_options = {"ksp_rtol": 1e-8, "ksp_max_it": 50, **sopt.petsc_options}
         sopt.petsc_options = {**CHORD, "snes_rtol": self.opt.shell_rtol,
                               "snes_atol": self.opt.shell_atol * material.Y * material.h * length,
                               **sopt.petsc_options}
@@ -122,6 +119,8 @@ class CoupledShell:
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
                       "step_cuts": 0, "max_shell_iterations": 0}
         self._refresh = True
+        self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
+        self._iter_cost = None      # seconds of one chord iteration (residual + solve)
 
     # -- state ----------------------------------------------------------------------------
     @property
@@ -159,6 +158,7 @@ class CoupledShell:
         t0 = time.perf_counter()
         ev0 = {e: _event(e) for e in ("MatLUFactorNum", "MatLUFactorSym", "MatSolve")}
         r0, j0 = sh.timings["residual"], sh.timings["jacobian"]
+        res = jac = fact = solve = 0.0
         try:
             its = self._solve_with_refresh(u_start)
         finally:
@@ -175,7 +175,17 @@ class CoupledShell:
         self.stats["shell_solves"] += 1
         self.stats["shell_iterations"] += its
         self.stats["max_shell_iterations"] = max(self.stats["max_shell_iterations"], its)
-        if its > self.opt.refresh_its:
+        # refresh when a solve took more iterations than a refresh costs in iterations
+        # (measured: ~6 at 1.4k triangles, ~30 at 19k on 2 ranks), at least refresh_its
+        if jac + fact > 0:
+            self._refresh_cost = jac + fact
+        if its > 0:
+            per_it = (res + solve) / its
+            self._iter_cost = per_it if self._iter_cost is None else 0.5 * (self._iter_cost + per_it)
+        limit = self.opt.refresh_its
+        if self._refresh_cost and self._iter_cost:
+            limit = max(limit, 0.5 * self._refresh_cost / self._iter_cost)
+        if its > limit:
             self._refresh = True
         return its
 

@@ -327,9 +327,13 @@ class KoiterShell:
         defaults = {"snes_type": "newtonls", "snes_linesearch_type": "bt", "snes_rtol": 1e-10,
                     "snes_atol": 1e-12, "snes_stol": 0.0, "snes_max_it": 50,
                     "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+        user = set(self.opt.petsc_options) | {k for k in ("ksp_type", "pc_type") if PETSc.Options().hasName(pre + k)}
+        self._sherman_morrison = self._vol is not None and not ({"ksp_type", "pc_type"} & user)
         if self._vol is not None:
-            # rank-one update of the Jacobian: the operator is LRC(A, g, 2μ_V, g), the sparse
-            # part A is factorised once as preconditioner; GMRES needs ≤ 2 iterations.
+            # rank-one update of the Jacobian: the operator is LRC(A, u, u), u = sqrt(2μ_V) ∂V/∂u.
+            # Default: one exact Sherman–Morrison solve with the LU of A (_ShermanMorrison);
+            # with a user-chosen KSP/PC (e.g. -shell_ksp_type gmres -shell_pc_type lu) the LU of
+            # A preconditions the LRC operator instead (GMRES: 2 iterations per Newton step).
             defaults.update({"ksp_type": "gmres", "ksp_rtol": 1e-12, "ksp_atol": 1e-14, "ksp_max_it": 20})
         defaults.update(self.opt.petsc_options)
         self.snes.setFunction(self._residual, self.b)
@@ -342,6 +346,12 @@ class KoiterShell:
         else:
             self.snes.setJacobian(self._jacobian, self.A, self.A)
         set_from_options(self.snes, pre, defaults)
+        if self._sherman_morrison:
+            ksp = self.snes.getKSP()
+            ksp.setType(PETSc.KSP.Type.PREONLY)
+            pc = ksp.getPC()
+            pc.setType(PETSc.PC.Type.PYTHON)
+            pc.setPythonContext(_ShermanMorrison(self))
         self.iterations_total = 0
         self.jacobian_assemblies = 0
         # chord mode (coupled time loops): keep the Jacobian and its LU across iterations and
@@ -417,6 +427,7 @@ class KoiterShell:
             col = self._g_mat.getDenseColumnVec(0)
             self._g.copy(col)
             col.scale(np.sqrt(2 * self.mu_V))  # J = A + U Uᵀ with U = sqrt(2μ_V) ∂V/∂u
+            self._u_lrc = col.copy()
             self._g_mat.restoreDenseColumnVec(0)
             self._g_mat.assemble()
             self.J_op.setLRCMats(self.A, self._g_mat, None, self._g_mat)
@@ -458,6 +469,35 @@ class KoiterShell:
         fem_petsc.assign(self.u, self.x)
         self._residual(self.snes, self.x, self.b)
         return self.b.norm()
+
+
+class _ShermanMorrison:
+    """Exact preconditioner (so KSP preonly solves exactly) for J = A + u uᵀ:
+    J⁻¹b = A⁻¹b - w (uᵀA⁻¹b)/(1 + uᵀw), w = A⁻¹u computed when A is set up. One LU solve
+    per application, against GMRES's 2–3 (each with an LRC product) before."""
+
+    def __init__(self, shell: "KoiterShell"):
+        self.sh = shell
+        self.inner = None
+
+    def setUp(self, pc):
+        _, P = pc.getOperators()
+        if self.inner is None:
+            pre = self.sh.opt.prefix + "sm_"
+            self.inner = PETSc.KSP().create(P.comm)
+            self.inner.setOptionsPrefix(pre)
+            set_from_options(self.inner, pre, {"ksp_type": "preonly", "pc_type": "lu",
+                                               "pc_factor_mat_solver_type": "mumps"})
+        self.inner.setOperators(P)
+        self.inner.setUp()
+        u = self.sh._u_lrc
+        self.w = u.duplicate()
+        self.inner.solve(u, self.w)
+        self.denom = 1.0 + u.dot(self.w)
+
+    def apply(self, pc, x, y):
+        self.inner.solve(x, y)
+        y.axpy(-self.sh._u_lrc.dot(y) / self.denom, self.w)
 
 
 def pin_points(V, pins) -> list:

@@ -68,7 +68,7 @@ def test_scene_leaves_out_unused_terms(comm):
 
 def test_resume_equals_uninterrupted(starfish_run, comm):
     """A resumed run refreshes the shell Jacobian, so its chord iterates differ from the
-    uninterrupted run's by the shell tolerance: with the default 1e-5 the final max c differed
+    uninterrupted run's by the shell tolerance: with shell_rtol = 1e-5 the final max c differed
     by 4.6e-9 (measured); with shell_rtol = 1e-10 both runs agree to round-off."""
     _, _, base = starfish_run
     tight = TINY + ["coupling.shell_rtol=1e-10"]
