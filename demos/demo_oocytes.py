@@ -42,8 +42,10 @@ from shellwave.io import read_series
 # %%
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
 names = ["starfish"] if quick else ["starfish", "ascidian"]
-overrides = ["mesh.size=0.3", "time.dt=0.1", "output.every=2"] if quick else ["mesh.size=0.1", "time.dt=0.025",
-                                                                           "output.every=4"]
+# quick: 0.9 of a crossing (on this coarse mesh the refocusing pulse shrinks below one
+# element at the south pole and the shell solve fails there: DIVERGED_MAX_IT, measured)
+overrides = (["mesh.size=0.3", "time.dt=0.1", "time.crossings=0.9", "output.every=2"] if quick
+             else ["mesh.size=0.1", "time.dt=0.025", "output.every=4"])
 fit_window = (0.25 * np.pi, 0.75 * np.pi)   # polar angles where the peak speed is fitted
 outdir = Path("results/demo_oocytes")
 comm = MPI.COMM_WORLD
