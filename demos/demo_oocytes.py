@@ -34,6 +34,7 @@ from mpi4py import MPI
 
 from shellwave import scenes
 from shellwave.coupled_run import run_coupled
+from shellwave.errors import SolverError
 from shellwave.io import read_series
 
 # %% [markdown]
@@ -54,10 +55,17 @@ comm = MPI.COMM_WORLD
 # ## Runs (the coupled driver; each writes fields.xdmf, kymograph.csv, shape.csv)
 
 # %%
-runs = {}
+runs, failed = {}, {}
 for name in names:
     scene = scenes.load(name, overrides)
-    runs[name] = (scene, run_coupled(scene, outdir / name, overwrite=True, comm=comm))
+    try:
+        runs[name] = (scene, run_coupled(scene, outdir / name, overwrite=True, comm=comm))
+    except SolverError as e:  # reported, not hidden: the other scene still runs
+        failed[name] = str(e)
+        if comm.rank == 0:
+            print(f"{name}: stopped: {e}")
+if not runs:
+    raise SystemExit(f"no oocyte scene completed: {failed}")
 
 # %% [markdown]
 # ## Analysis (rank 0): peak of the radius of mean curvature along the meridian

@@ -103,3 +103,22 @@ def test_one_and_two_ranks_agree(tmp_path):
     assert res[2]["ranks"] == 2
     for key in ("total_c_final", "max_c_final"):
         assert abs(res[1]["diagnostics"][key] - res[2]["diagnostics"][key]) < 1e-10
+
+
+def test_coupled_scene_one_and_two_ranks_agree(tmp_path):
+    """The coupled driver gives the same answer on 1 and 2 ranks (tight shell tolerance, so
+    that partition-dependent round-off cannot change the chord iteration counts)."""
+    tiny = ["starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0", "--set", "time.t_end=0.2",
+            "--set", "time.dt=0.05", "--set", "coupling.shell_rtol=1e-10", "--set", "output.every=2"]
+    res = {}
+    for n in (1, 2):
+        out = tmp_path / f"np{n}"
+        r = run_cli("run", *tiny, "--out", str(out), np=n)
+        assert r.returncode == 0, r.stderr
+        res[n] = (json.loads((out / "summary.json").read_text()),
+                  np.loadtxt(out / "shape.csv", delimiter=",", skiprows=1))
+    assert res[2][0]["ranks"] == 2
+    for key in ("max_c_final", "volume_rel_error_max"):
+        assert abs(res[1][0]["diagnostics"][key] - res[2][0]["diagnostics"][key]) < 1e-10, key
+    # total c, volume error, centroid, max |u| (the asymmetry column is a max over nodes: also equal)
+    assert np.max(np.abs(res[1][1] - res[2][1])) < 1e-9
