@@ -25,7 +25,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dolfinx import fem
 from dolfinx.fem.petsc import assign as fem_petsc_assign
 from mpi4py import MPI
 from petsc4py import PETSc
