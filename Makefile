@@ -22,7 +22,7 @@ test: test-serial test-parallel
 test-serial test-parallel: export SHELLWAVE_JIT_OPT ?= -O0
 
 test-serial: $(STAMP)
-	$(PY) -m pytest -q $(PYTEST_ARGS)
+	$(PY) -m pytest -q --durations=10 $(PYTEST_ARGS)
 
 test-parallel: $(STAMP)
 	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q -m "parallel and not slow" -p no:cacheprovider $(PYTEST_ARGS)

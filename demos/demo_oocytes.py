@@ -102,9 +102,11 @@ if comm.rank == 0:
         nb = kymo.shape[1] - 1
         theta = (np.arange(nb) + 0.5) * np.pi / nb
         t, th_peak, r_peak = peak_track(kymo, theta, scene.length)
-        sel = (th_peak > fit_window[0]) & (th_peak < fit_window[1])
+        # the window in θ, before the refocusing (there the antipodal focus, not the front, is
+        # the largest r_H: e.g. t = 3.1, θ = 0.63π at size 0.1)
+        sel = (th_peak > fit_window[0]) & (th_peak < fit_window[1]) & (t < 0.85 * t.max())
         speed, r2 = fit_speed(t[sel], scene.length * th_peak[sel]) if sel.sum() >= 3 else (float("nan"),) * 2
-        near = th_peak < fit_window[0]
+        near = (th_peak < fit_window[0]) & (t < 0.5 * t.max())
         speed_near = fit_speed(t[near], scene.length * th_peak[near])[0] if near.sum() >= 3 else float("nan")
         shape_csv = np.loadtxt(out / "shape.csv", delimiter=",", skiprows=1)
         s = json.loads((out / "summary.json").read_text())

@@ -1,4 +1,6 @@
-"""Every demo runs at tiny size, serially and on 2 ranks (as a user runs it with mpiexec)."""
+"""Every demo runs at tiny size as a user runs it: the rigid-surface demo serially and on 2
+ranks, the coupled demos on 2 ranks (their serial path is the same run_coupled that
+test_coupling runs serially; this keeps make test near its time budget)."""
 
 import os
 import subprocess
@@ -11,8 +13,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMOS = sorted((ROOT / "demos").glob("demo_*.py"))
 
 
-@pytest.mark.parametrize("demo", DEMOS, ids=[d.stem for d in DEMOS])
-@pytest.mark.parametrize("np", [1, 2])
+CASES = [(d, n) for d in DEMOS for n in ((1, 2) if d.stem == "demo_telegraph_sphere" else (2,))]
+
+
+@pytest.mark.parametrize("demo,np", CASES, ids=[f"{d.stem}-np{n}" for d, n in CASES])
 def test_demo_runs(demo, np, tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "MPI", "HYDRA"))}
     env["SHELLWAVE_DEMO_QUICK"] = "1"
