@@ -36,7 +36,7 @@ from mpi4py import MPI
 
 from shellwave import geodesics, references, scenes
 from shellwave.coupled_run import run_coupled
-from shellwave.io import read_series
+from shellwave.io import read_series, write_csv
 from shellwave.verify.arrival import refocusing_modes
 
 # %% [markdown]
@@ -112,10 +112,8 @@ if comm.rank == 0:
     fig.tight_layout()
     fig.savefig(outdir / "refocusing_modes.png", dpi=130)
 
-    with open(outdir / "errors.csv", "w") as fh:
-        fh.write("scene,nodes,median_offset_sigma_over_gamma,p95_spread,dominant_mode,eikonal_dominant_mode,wall_s\n")
-        for r in rows:
-            fh.write(",".join(str(v) for v in r) + "\n")
+    write_csv(MPI.COMM_SELF, outdir / "errors.csv", ["scene", "nodes", "median_offset_sigma_over_gamma", "p95_spread",
+                                                     "dominant_mode", "eikonal_dominant_mode", "wall_s"], rows)
     for r in rows:
         print(f"{r[0]}: arrival - d/γ median {r[2]:+.3f} σ/γ (95 % within ±{r[3]:.3f}); refocusing mode "
               f"{r[4]} (Eikonal: {r[5]}); wall {r[6]:.0f} s")

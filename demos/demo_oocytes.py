@@ -35,7 +35,7 @@ from mpi4py import MPI
 from shellwave import scenes
 from shellwave.coupled_run import run_coupled
 from shellwave.errors import SolverError
-from shellwave.io import read_series
+from shellwave.io import read_series, write_csv
 
 # %% [markdown]
 # ## Parameters
@@ -139,11 +139,8 @@ if comm.rank == 0:
     fig.tight_layout()
     fig.savefig(outdir / "outlines.png", dpi=130)
 
-    with open(outdir / "speeds.csv", "w") as fh:
-        fh.write("scene,peak_speed_mid,fit_r2,peak_speed_near_origin,gamma,volume_rel_error_max,"
-                 "rotational_asymmetry_max,wall_s\n")
-        for r in rows:
-            fh.write(",".join(str(v) for v in r) + "\n")
+    write_csv(MPI.COMM_SELF, outdir / "speeds.csv", ["scene", "peak_speed_mid", "fit_r2", "peak_speed_near_origin", "gamma",
+                                                     "volume_rel_error_max", "rotational_asymmetry_max", "wall_s"], rows)
     for r in rows:
         print(f"{r[0]}: r_H peak speed {r[1]:.4g} (R² {r[2]:.4f}) away from the poles, {r[3]:.4g} near the origin "
               f"(γ = {r[4]}); max |V/V̄ - 1| = {r[5]:.2e}; max asymmetry {r[6]:.2e}; wall {r[7]:.0f} s")
