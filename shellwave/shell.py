@@ -48,6 +48,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from shellwave.errors import InputError, SolverError
@@ -139,6 +140,7 @@ class ShellOptions:
     gravity: tuple | None = None     # (ρ, g, unit direction of gravity)
     viscosity: float = 0.0           # η/Δt of the viscous increment; 0: not built
     rest_curvature: object = None    # UFL 3x3 tensor added to b̄ (module docstring); None: not built
+    ground: object = None            # contact.Ground: penalty contact + friction; None: not built
     prefix: str = "shell_"
     petsc_options: dict = field(default_factory=dict)
 
@@ -163,7 +165,9 @@ class KoiterShell:
         self.act = activation or Activation()
         self.V = fem.functionspace(mesh, ("Lagrange", self.opt.degree, (3,)))
         self.u = fem.Function(self.V, name="u")
-        self.u_prev = fem.Function(self.V, name="u_prev") if self.opt.viscosity > 0 else None
+        g = self.opt.ground
+        self._friction = g is not None and g.friction > 0
+        self.u_prev = fem.Function(self.V, name="u_prev") if self.opt.viscosity > 0 or self._friction else None
         # state from which edge-moment rotations are measured (reset at every solve())
         self.u_moment_ref = fem.Function(self.V, name="u_moment_ref") if edge_moments else None
         self.bcs = list(bcs(self.V)) if callable(bcs) else list(bcs)
@@ -269,7 +273,15 @@ class KoiterShell:
             phi = ufl.atan2(ufl.dot(ufl.cross(Nr, k.N), a), ufl.dot(Nr, k.N))
             E += -self.load_factor * m * phi * ds(tag)
             self.terms.append(f"edge moment {tag}")
-        if self.u_prev is not None:
+        if o.ground is not None:
+            from shellwave.contact import GroundForms
+            self.ground = GroundForms(mesh, o.ground, self.material.h)
+            E += self.ground.normal_energy(self.u) * self.dx
+            self.terms.append("ground contact")
+            if self._friction:
+                E += self.ground.friction_energy(self.u, self.u_prev) * self.dx
+                self.terms.append("ground friction")
+        if o.viscosity > 0:
             E += 0.5 * o.viscosity * ufl.dot(self.u - self.u_prev, self.u - self.u_prev) * self.dx
             self.terms.append("viscous increment")
         return E
@@ -345,6 +357,10 @@ class KoiterShell:
             self.snes.setJacobian(self._jacobian, self.J_op, self.A)
         else:
             self.snes.setJacobian(self._jacobian, self.A, self.A)
+        if self.opt.ground is not None:
+            # contact and friction are far from quadratic: a line search on the energy (the
+            # problem is a minimisation) instead of on ‖F‖, which stalls at the friction kink
+            self.snes.setObjective(self._objective)
         set_from_options(self.snes, pre, defaults)
         if self._sherman_morrison:
             ksp = self.snes.getKSP()
@@ -360,6 +376,10 @@ class KoiterShell:
         self._jacobian_stale = True
         self.timings = {"residual": 0.0, "jacobian": 0.0}
         self.counts = {"residual": 0, "jacobian": 0}
+
+    def _objective(self, snes, x):
+        self._assign(x)
+        return self.energy_value()
 
     def _assign(self, x):
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -455,7 +475,7 @@ class KoiterShell:
     def viscous_step(self) -> int:
         """One overdamped step: minimise E + η/(2Δt)‖u - uⁿ‖² from uⁿ = the current u."""
         if self.u_prev is None:
-            raise InputError("shell.viscosity: the viscous step needs viscosity > 0")
+            raise InputError("shell.viscosity: the viscous step needs viscosity > 0 (or friction)")
         self.u_prev.x.array[:] = self.u.x.array
         return self.solve()
 
@@ -464,6 +484,38 @@ class KoiterShell:
         if self._vol is not None:
             e += self.mu_V * (self.volume() - self.V_bar) ** 2
         return e
+
+    def stored_energy(self) -> float:
+        """Elastic + volume + load/gravity/contact energy of u, without the dissipative terms
+        (viscous increment, friction): they vanish at u_prev = u."""
+        if self.u_prev is None:
+            return self.energy_value()
+        keep = self.u_prev.x.array.copy()
+        self.u_prev.x.array[:] = self.u.x.array
+        try:
+            return self.energy_value()
+        finally:
+            self.u_prev.x.array[:] = keep
+
+    def contact_state(self) -> dict[str, float]:
+        """Ground contact of u: normal force ∫p dω₀, patch area (reference area with d > 0),
+        max penetration over the nodes, and the weight ρg ∫dω₀ it has to carry."""
+        if self.opt.ground is None:
+            raise InputError("contact_state: the shell has no ground")
+        g = self.ground.ground
+        if not hasattr(self, "_contact_forms"):
+            d = self.ground.penetration(self.u)
+            one = fem.Constant(self.mesh, PETSc.ScalarType(1.0))
+            self._contact_forms = [fem.form(f, jit_options=JIT) for f in (
+                self.ground.pressure(self.u) * self.dx,
+                ufl.conditional(ufl.gt(d, 0.0), 1.0, 0.0) * self.dx, one * self.dx)]
+        comm = self.mesh.comm
+        force, area, area0 = (comm.allreduce(fem.assemble_scalar(f)) for f in self._contact_forms)
+        X = self.V.tabulate_dof_coordinates()
+        x = X + self.u.x.array.reshape(-1, 3)
+        pen = comm.allreduce(float((g.height - x @ g.n).max(initial=-np.inf)), op=MPI.MAX)
+        return {"normal_force": force, "weight": g.weight_per_area * area0, "patch_area": area,
+                "max_penetration": pen}
 
     def residual_norm(self) -> float:
         fem_petsc.assign(self.u, self.x)
