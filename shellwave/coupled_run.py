@@ -8,6 +8,10 @@ Output folder (besides what shellwave.simulation writes for rigid scenes):
                          from rotational symmetry about the origin axis
     kymograph.csv        per output time: radius of mean curvature per reference polar-angle bin
                          (closed surfaces; the paper's Fig. 1c)
+    locomotion.csv       scenes with a [ground]: per step centroid, distance walked along the
+                         wave direction (in units of ℓ), normal force / weight, contact patch
+                         area, max penetration, stored energy, c at the origin; summary.json
+                         "locomotion" has the measured wave period and the net step per pulse
     checkpoint/          state of the last checkpoint (``shellwave run --resume DIR``)
 
 A resumed run continues in the same folder and writes its fields to
@@ -25,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from dolfinx import fem
 from dolfinx.fem.petsc import assign as fem_petsc_assign
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -32,6 +37,8 @@ from petsc4py import PETSc
 from shellwave import scenes as scenes_mod
 from shellwave import shape
 from shellwave.chemistry import gaussian_pulse
+from shellwave.contact import Ground, resting_height
+from shellwave.locomotion import HEADER, Tracker
 from shellwave.coupling import CoupledShell, CouplingOptions
 from shellwave.diagnostics import ArrivalTimes
 from shellwave.errors import InputError, SolverError
@@ -52,6 +59,12 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
     mat = Material(Y=sh.Y, h=sh.h, nu=sh.nu)
     if sh.mu_V > 0 and not surface.closed:
         raise InputError("shell.mu_V: the volume penalty needs a closed surface; set it to 0")
+    ground = None
+    if scene.ground is not None:
+        gs = scene.ground
+        height = resting_height(surface.mesh, gs.normal) if gs.height == "auto" else float(gs.height)
+        ground = Ground(normal=tuple(float(v) for v in gs.normal), height=height, rho=gs.rho, g=gs.g,
+                        stiffness=gs.stiffness, friction=gs.friction, slip=gs.slip)
     if sh.pins == "auto":
         if not surface.closed:
             raise InputError("shell.pins: 'auto' (rigid-mode pins) needs a closed surface")
@@ -62,7 +75,8 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
         bcs = ()
     opts = ShellOptions(degree=sh.degree, beta=sh.beta, quadrature_degree=sh.quadrature_degree,
                         volume_penalty=sh.mu_V * mat.Y * mat.h / ell**4,
-                        viscosity=sh.viscosity * mat.Y * mat.h / ell**2,
+                        viscosity=sh.viscosity * mat.Y * mat.h / ell**2, ground=ground,
+                        gravity=None if ground is None else (ground.rho, ground.g, tuple(-ground.n)),
                         petsc_options={k[len("shell_"):]: v for k, v in scene.petsc.items() if k.startswith("shell_")})
     chem_petsc = {k[len("chem_"):]: v for k, v in scene.petsc.items() if k.startswith("chem_")}
     return CoupledShell(surface.mesh, build_model(scene), mat, A_C=sh.A_C, A_I=sh.A_I, dt=scene.time.dt, length=ell,
@@ -226,11 +240,20 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
     written = [f for f in (cs.chem.c, cs.chem.second) if f.name in wanted]
     if "u" in wanted:
         written.append(cs.shell.u)
+    pressure = None
+    if "p" in wanted:
+        Vp = fem.functionspace(surface.mesh, ("Lagrange", 1))
+        p_fun = fem.Function(Vp, name="p")
+        p_expr = fem.Expression(cs.shell.ground.pressure(cs.shell.u), Vp.element.interpolation_points)
+        pressure = (p_fun, p_expr)
+        written.append(p_fun)
     writer = FieldWriter(outdir / fields_name, surface.mesh, written) if scene.output.xdmf else None
 
     def output(n: int, t: float) -> None:
         t1 = time.perf_counter()
         with cs.synced():
+            if pressure is not None:
+                pressure[0].interpolate(pressure[1])
             if writer:
                 writer.write(t)
             X, x = shape.owned_nodes(cs.shell.V, cs.shell.u)
@@ -245,8 +268,17 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
         phases.add("output", time.perf_counter() - t1)
 
     def meta_now(n: int) -> dict:
-        return {"scene": scene.as_dict(), "step": n, "rows": rows, "shape_rows": shape_rows, "kymo_rows": kymo_rows}
+        return {"scene": scene.as_dict(), "step": n, "rows": rows, "shape_rows": shape_rows, "kymo_rows": kymo_rows,
+                "loco_rows": tracker.rows if tracker else []}
 
+    tracker = None
+    if cs.shell.opt.ground is not None:
+        tracker = Tracker(cs, p0, scene.length, ch.threshold * ch.C0, comm)
+        if meta is None:
+            tracker.record(0.0)
+        else:
+            tracker.rows = meta["loco_rows"]
+            tracker.c_ref = np.array(tracker.rows[0][1:4])
     if meta is None:
         output(0, 0.0)
     log.info("%s: %d steps of dt=%g (t_end=%.5g) on %d cells, chemistry %d dofs, shell %d dofs, %d rank(s) -> %s",
@@ -261,6 +293,8 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
             cs.step()
             t1 = time.perf_counter()
             arrival.update(cs.t, cs.chem.c.x.array)
+            if tracker:
+                tracker.record(cs.t)
             rows.append([cs.t, float(cs.chem.c.x.petsc_vec.max()[1]), cs.stats["shell_iterations"] - its0,
                          cs.stats["jacobian_refreshes"]])
             phases.add("diagnostics", time.perf_counter() - t1)
@@ -297,6 +331,8 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
     write_csv(comm, outdir / "diagnostics.csv", ["t", "max_c", "shell_iterations", "jacobian_refreshes"], rows)
     write_csv(comm, outdir / "shape.csv", ["t", "total_c", "volume_rel_error", "cx", "cy", "cz", "max_abs_u",
                                            "rotational_asymmetry"], shape_rows)
+    if tracker:
+        write_csv(comm, outdir / "locomotion.csv", HEADER, tracker.rows)
     if kymo_rows:
         th = (np.arange(nbins) + 0.5) * math.pi / nbins
         write_csv(comm, outdir / "kymograph.csv", ["t", *[f"theta={v:.5f}" for v in th]], kymo_rows)
@@ -322,7 +358,9 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
                       "total": time.perf_counter() - wall0},
         "diagnostics": {"max_c_final": rows[-1][1], "volume_rel_error_max": max((abs(v) for v in vols), default=None),
                         "rotational_asymmetry_max": max((r[7] for r in shape_rows if np.isfinite(r[7])), default=None),
-                        "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if kymo_rows else [])},
+                        "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if kymo_rows else [])
+                        + (["locomotion.csv"] if tracker else [])},
+        "locomotion": tracker.summary() if tracker else None,
         "outputs": {"fields": fields_name if writer else None, "arrival": "arrival.xdmf"},
     }
     # an interrupted run never wrote its summary: a resumed one writes it unless it exists

@@ -98,10 +98,11 @@ class CoupledShell:
                  length: float, options: CouplingOptions | None = None,
                  shell_options: ShellOptions | None = None, chem_kwargs: dict | None = None, bcs=()):
         self.opt = options or CouplingOptions()
-        self.mesh, self.model, self.dt = mesh, model, dt
+        self.mesh, self.model, self.dt, self.length = mesh, model, dt, length
         kw = dict(chem_kwargs or {})
         sopt = shell_options or ShellOptions()
-        sopt.petsc_options = {**CHORD, "snes_rtol": self.opt.shell_rtol,
+        ground = {"snes_linesearch_type": "bt"} if sopt.ground is not None else {}  # on the energy: see KoiterShell
+        sopt.petsc_options = {**CHORD, **ground, "snes_rtol": self.opt.shell_rtol,
                               "snes_atol": self.opt.shell_atol * material.Y * material.h * length,
                               **sopt.petsc_options}
         degree = kw.get("degree", 1)
@@ -233,16 +234,49 @@ class CoupledShell:
 
         c0 = self.chem.c.x.array.copy()
         self.shell.reuse_jacobian = False
+        mu_f = rho_g = None
+        if self.shell.opt.ground is not None:
+            mu_f = float(self.shell.ground.friction.value)
+            self.shell.ground.friction.value = 0.0  # placed on the ground, not slid there
+            rho_g, g0 = self.shell.rho_g, float(self.shell.rho_g.value)
 
-        def apply(s):
+        def apply(s):  # the activation and, on the ground, the weight (the shell sags a lot)
             self.c_geom.x.array[:] = s * c0
+            if rho_g is not None:
+                rho_g.value = s * g0
         try:
             continuation(self.shell, apply, steps=steps, log=log.info)
         finally:
             self.shell.reuse_jacobian = True
+            if mu_f is not None:
+                self.shell.ground.friction.value = mu_f
+        if rho_g is not None:
+            self.shell.reuse_jacobian = False
+            try:
+                self._settle()
+            finally:
+                self.shell.reuse_jacobian = True
         self._refresh = True
         self.u_old[:] = self.shell.u.x.array
         self._geometry_changed()
+
+    def _settle(self, max_steps: int = 400) -> None:
+        """Overdamped steps with the chemistry frozen until the shell rests on the ground
+        (the continuation's viscous anchor at the initial state held it back): until no node
+        moves by more than 10 ε per step (ε the friction slip; below it is the stick creep)."""
+        sh = self.shell
+        tol = 10 * float(sh.ground.eps.value)
+        for k in range(1, max_steps + 1):
+            sh.viscous_step()
+            du = self.mesh.comm.allreduce(float(np.abs(sh.u.x.array - sh.u_prev.x.array).max(initial=0.0)), op=MPI.MAX)
+            if du < tol:
+                break
+            if k % 20 == 0:
+                log.info("settling on the ground: %d overdamped steps, last change %.2g ℓ", k, du / self.length)
+        st = sh.contact_state()
+        log.info("settled on the ground in %d overdamped steps (last change %.2g ℓ): normal force/weight %.6f, "
+                 "patch area %.4g, max penetration %.3g", k, du / self.length, st["normal_force"] / st["weight"],
+                 st["patch_area"], st["max_penetration"])
 
     def _raw_step(self, dt: float) -> None:
         if self._midpoint:

@@ -166,6 +166,31 @@ class CouplingSection(Section):
 
 
 @dataclass
+class GroundSection(Section):
+    """Flat rigid ground under gravity (shellwave.contact): the plane n·x = height, with
+    ``height = "auto"`` touching the undeformed shell from below. ``stiffness``: the contact
+    penalty k_N = stiffness ρg/h (a flat plate sinks by ≈ h/stiffness); ``friction``: the
+    Coulomb coefficient; ``slip``: the friction regularisation ε/h."""
+    _name = "ground"
+    normal: Any = field(default_factory=lambda: [0.0, 0.0, 1.0], metadata={"any": True})
+    height: Any = field(default="auto", metadata={"any": True})
+    rho: float = _spec(0.01, lo=0.0, lo_open=True)
+    g: float = _spec(0.5, lo=0.0, lo_open=True)
+    stiffness: float = _spec(1e3, lo=1.0, hi=1e8)
+    friction: float = _spec(1.0, lo=0.0, hi=10.0)
+    slip: float = _spec(1e-4, lo=1e-8, hi=1.0)
+
+    def validate(self) -> None:
+        n = self.normal
+        if not (isinstance(n, list) and len(n) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                            for v in n) and any(v != 0 for v in n)):
+            raise InputError(f"ground.normal: expected a non-zero [x, y, z] vector, got {n!r}")
+        h = self.height
+        if not (h == "auto" or (isinstance(h, (int, float)) and not isinstance(h, bool) and math.isfinite(h))):
+            raise InputError(f"ground.height: expected \"auto\" or a number, got {h!r}")
+
+
+@dataclass
 class TimeSection(Section):
     _name = "time"
     dt: float = _spec(0.01, lo=0.0, lo_open=True)
@@ -186,7 +211,7 @@ class OutputSection(Section):
     xdmf: bool = True
 
     def validate(self) -> None:
-        allowed = ("c", "v", "w", "u")
+        allowed = ("c", "v", "w", "u", "p")
         if not isinstance(self.fields, list) or any(f not in allowed for f in self.fields):
             raise InputError(f"output.fields: {self.fields!r}; allowed entries: {', '.join(allowed)}")
 
@@ -202,6 +227,7 @@ class Scene:
     petsc: dict[str, Any]
     shell: ShellSection | None = None
     coupling: CouplingSection | None = None
+    ground: GroundSection | None = None
 
     def as_dict(self) -> dict:
         d = {"name": self.name, "description": self.description,
@@ -209,6 +235,8 @@ class Scene:
              "petsc": self.petsc}
         if self.shell is not None:
             d["shell"], d["coupling"] = self.shell.as_dict(), self.coupling.as_dict()
+        if self.ground is not None:
+            d["ground"] = self.ground.as_dict()
         return d
 
     @property
@@ -219,7 +247,7 @@ class Scene:
 
 
 SECTIONS = {"mesh": MeshSection, "chemistry": ChemistrySection, "time": TimeSection, "output": OutputSection,
-            "shell": ShellSection, "coupling": CouplingSection}
+            "shell": ShellSection, "coupling": CouplingSection, "ground": GroundSection}
 TOP_KEYS = {"name", "description", "petsc", *SECTIONS}
 
 
@@ -236,7 +264,13 @@ def from_dict(data: dict) -> Scene:
     has_shell = "shell" in data
     if "coupling" in data and not has_shell:
         raise InputError("coupling: a [coupling] section needs a [shell] section (a rigid surface has no coupling)")
+    if "ground" in data and not has_shell:
+        raise InputError("ground: a [ground] section needs a [shell] section (a rigid surface does not rest on it)")
     for f in out.fields:
+        if f == "p" and "ground" not in data:
+            raise InputError("output.fields: 'p' (contact pressure) needs a [ground] section")
+        if f == "p":
+            continue
         if f == "u" and not has_shell:
             raise InputError("output.fields: 'u' (displacement) needs a [shell] section")
         if f not in ("c", second, "u"):
@@ -244,12 +278,19 @@ def from_dict(data: dict) -> Scene:
     name = data.get("name", "scene")
     if not isinstance(name, str) or not name:
         raise InputError("name: expected a non-empty string")
+    shell = ShellSection.from_dict(data["shell"]) if has_shell else None
+    if "ground" in data:
+        if shell.pins == "auto":
+            raise InputError("shell.pins: 'auto' pins the shell in place; a shell on the ground needs pins = 'none'")
+        if shell.viscosity == 0:
+            raise InputError("shell.viscosity: a shell on the ground needs viscosity > 0 (overdamped settling)")
     return Scene(name=name, description=str(data.get("description", "")),
                  mesh=MeshSection.from_dict(data.get("mesh", {})), chemistry=chem,
                  time=TimeSection.from_dict(data.get("time", {})), output=out,
                  petsc={str(k): v for k, v in petsc.items()},
-                 shell=ShellSection.from_dict(data["shell"]) if has_shell else None,
-                 coupling=CouplingSection.from_dict(data.get("coupling", {})) if has_shell else None)
+                 shell=shell,
+                 coupling=CouplingSection.from_dict(data.get("coupling", {})) if has_shell else None,
+                 ground=GroundSection.from_dict(data["ground"]) if "ground" in data else None)
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -345,6 +386,38 @@ BUILTIN["buckling"] = _scene(
     shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 11.0, "mu_V": 24.0, "perturbation": 1e-4,
            "viscosity": 1e-2},
     coupling={"start_steps": 16})
+
+# Fig. 3: FHN pulses (paper's parameters; ν = -0.01 makes the rest state unstable, so the
+# origin region fires again and again) on a shell resting on the ground under gravity.
+_WALKING = {
+    "chemistry": {"model": "fhn", "gamma": 0.2, "nu": -0.01, "kappa": 1e-4, "eps": 0.005, "degree": 2,
+                  "scheme": "imex", "sigma": 5.0, "threshold": 0.5},
+    "ground": {"normal": [0.0, 0.0, 1.0], "height": "auto", "rho": 0.01, "g": 0.5, "stiffness": 1e3,
+               "friction": 1.0, "slip": 1e-4},
+    "coupling": {"mode": "sensitive", "splitting": "strang", "start_steps": 8},
+    "time": {"dt": 1.0, "t_end": 1500.0, "checkpoint_every": 100},
+    "output": {"every": 10, "fields": ["c", "w", "u", "p"]},
+}
+for _mode in ("sensitive", "insensitive"):
+    _suffix = "" if _mode == "sensitive" else "-insensitive"
+    BUILTIN[f"walking-sphere{_suffix}"] = _scene(
+        f"walking-sphere{_suffix}", f"Fig. 3b,c: FHN pulses make a sphere (R = 25, h = 0.084 R, A_C = 0.1, "
+        f"μ_V = 0.4 Yh/R⁴) on the ground walk; {_mode} waves started on the equator", _WALKING,
+        mesh={"kind": "sphere", "R": 25.0, "size": 3.0, "order": 2},
+        chemistry={"origin": "equator"},
+        shell={"Y": 1.0, "h": 2.1, "nu": 0.33, "A_C": 0.1, "A_I": 0.0, "mu_V": 0.4, "viscosity": 0.1,
+               "pins": "none"},
+        coupling={"mode": _mode})
+    BUILTIN[f"walking-prism{_suffix}"] = _scene(
+        f"walking-prism{_suffix}", f"Fig. 3d,e: FHN pulses make a triangular prism (all edges L = 2.3 R = 57.5, "
+        f"h = 0.084 R, A_C = 0.2, μ_V = 11.1 Yh/L⁴) lying on a side face walk; {_mode} waves from a vertex",
+        _WALKING,
+        mesh={"kind": "prism", "a": 57.5, "length": 57.5, "size": 5.0, "order": 2},
+        chemistry={"origin": "vertex"},
+        ground={"normal": [0.0, 1.0, 0.0]},
+        shell={"Y": 1.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.1,
+               "pins": "none"},
+        coupling={"mode": _mode})
 
 DEFAULT_SCENE = "starfish"
 

@@ -48,7 +48,10 @@ def test_toml_file_and_unknown_section(tmp_path):
     s = scenes.load(str(p))
     assert s.name == "wave" and s.mesh.geometry() == {"L": 2.0} and s.petsc == {"chem_ksp_type": "preonly"}
     p.write_text("[ground]\nheight = 1\n")
-    with pytest.raises(InputError, match="ground: unknown scene section"):
+    with pytest.raises(InputError, match=r"ground: a \[ground\] section needs a \[shell\] section"):
+        scenes.load(str(p))
+    p.write_text("[colour]\nred = 1\n")
+    with pytest.raises(InputError, match="colour: unknown scene section"):
         scenes.load(str(p))
     p.write_text("[shell]\nY = 2\nA_C = 0.5\n[coupling]\nmode = \"insensitive\"\n")
     s = scenes.load(str(p))
@@ -62,3 +65,33 @@ def test_toml_file_and_unknown_section(tmp_path):
         scenes.load(str(p))
     with pytest.raises(InputError, match="neither a built-in scene"):
         scenes.load(str(tmp_path / "missing.toml"))
+
+
+@pytest.mark.parametrize("override, match", [
+    ("ground.stiffness=0.5", r"ground.stiffness: 0.5 out of range; must be >= 1.0"),
+    ("ground.friction=-1", r"ground.friction: -1.0 out of range; must be >= 0.0"),
+    ("ground.normal=[0, 0]", r"ground.normal: expected a non-zero \[x, y, z\] vector"),
+    ("ground.height='low'", r'ground.height: expected "auto" or a number'),
+    ("ground.grip=1", r"ground.grip: unknown key"),
+])
+def test_bad_ground_names_the_key(override, match):
+    with pytest.raises(InputError, match=match) as e:
+        scenes.load("walking-sphere", [override])
+    assert "\n" not in str(e.value)
+
+
+def test_ground_needs_free_shell():
+    with pytest.raises(InputError, match="shell.pins: 'auto' pins the shell in place"):
+        scenes.load("walking-sphere", ["shell.pins=auto"])
+    with pytest.raises(InputError, match="shell.viscosity: a shell on the ground needs viscosity > 0"):
+        scenes.load("walking-sphere", ["shell.viscosity=0"])
+
+
+def test_walking_scenes_have_both_modes():
+    for shape in ("sphere", "prism"):
+        a, b = scenes.load(f"walking-{shape}"), scenes.load(f"walking-{shape}-insensitive")
+        assert (a.coupling.mode, b.coupling.mode) == ("sensitive", "insensitive")
+        assert a.ground is not None and a.chemistry.model == "fhn" and a.shell.A_I == 0.0
+        assert scenes.from_dict(a.as_dict()).as_dict() == a.as_dict()
+    with pytest.raises(InputError, match="output.fields: 'p' .* needs a \\[ground\\]"):
+        scenes.load("starfish", ["output.fields=['c', 'p']"])

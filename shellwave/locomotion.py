@@ -1,0 +1,98 @@
+"""Walking on the ground (Fig. 3): centroid trajectory, contact, wave period, net step per pulse.
+
+``Tracker.record`` is called once per coupled step; its rows become locomotion.csv. The wave
+period T is measured, not assumed: the firing times are the upward crossings of
+``threshold`` by c at the origin node (linear interpolation between steps; the initial pulse
+counts as a firing at t = 0). The walking direction is the direction the wave sweeps
+along the ground: from the origin's foot point on the ground plane towards the reference
+centroid's. The net displacement of pulse k is the centroid's displacement along it
+between firings k and k + 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+
+from shellwave import shape
+
+HEADER = ["t", "cx", "cy", "cz", "distance", "normal_force_over_weight", "patch_area", "max_penetration",
+          "stored_energy", "c_origin"]
+
+
+class Tracker:
+    def __init__(self, cs, p0, length: float, threshold: float, comm=MPI.COMM_WORLD):
+        self.cs, self.comm, self.length, self.threshold = cs, comm, length, threshold
+        g = cs.shell.opt.ground
+        self.n = g.n
+        p0 = np.asarray(p0, float)
+        X, x = shape.owned_nodes(cs.shell.V, cs.shell.u)
+        d = shape.centroid(X, comm) - p0
+        d -= (d @ self.n) * self.n
+        nd = np.linalg.norm(d)
+        self.direction = d / nd if nd > 1e-12 * length else np.zeros(3)
+        self.c_ref = shape.centroid(x, comm)  # distances from the settled state
+        # the chemistry dof nearest to the origin (one owner rank)
+        Xc = cs.chem.V.tabulate_dof_coordinates()[: cs.chem.V.dofmap.index_map.size_local]
+        dist = np.linalg.norm(Xc - p0, axis=1)
+        i = int(np.argmin(dist)) if len(dist) else -1
+        best = comm.allreduce((float(dist[i]) if i >= 0 else np.inf, comm.rank), op=MPI.MINLOC)
+        self._origin_dof = i if comm.rank == best[1] else None
+        self.rows: list[list[float]] = []
+
+    def c_origin(self) -> float:
+        v = float(self.cs.chem.c.x.array[self._origin_dof]) if self._origin_dof is not None else 0.0
+        return self.comm.allreduce(v, op=MPI.SUM)
+
+    def record(self, t: float) -> list[float]:
+        sh = self.cs.shell
+        _, x = shape.owned_nodes(sh.V, sh.u)
+        cen = shape.centroid(x, self.comm)
+        st = sh.contact_state()
+        row = [t, *cen.tolist(), float((cen - self.c_ref) @ self.direction) / self.length,
+               st["normal_force"] / st["weight"], st["patch_area"], st["max_penetration"], sh.stored_energy(),
+               self.c_origin()]
+        self.rows.append(row)
+        return row
+
+    def summary(self) -> dict:
+        r = np.asarray(self.rows)
+        fire = firings(r[:, 0], r[:, 9], self.threshold) if len(r) else []
+        T = period(fire)
+        steps = pulse_steps(fire, r[:, 0], r[:, 4]) if len(r) else []
+        after = r[r[:, 0] >= (fire[1] if len(fire) > 1 else 0.0)] if len(r) else r
+        return {
+            "direction": self.direction.tolist(), "firing_times": fire, "period": T,
+            "period_note": "mean interval of firings after the first (the initial pulse is not paced)",
+            "displacement_per_pulse_over_length": steps,
+            "pulses": len(steps), "pulses_forward": int(sum(s > 0 for s in steps)),
+            "distance_final_over_length": float(r[-1, 4]) if len(r) else None,
+            "speed_length_per_period": (float(np.mean(steps)) if steps else None),
+            "normal_force_over_weight_range": [float(after[:, 5].min()), float(after[:, 5].max())] if len(after) else None,
+            "max_penetration_over_h": float(r[:, 7].max() / self.cs.shell.material.h) if len(r) else None,
+            "patch_area_range": [float(r[:, 6].min()), float(r[:, 6].max())] if len(r) else None,
+            "stored_energy_range": [float(r[:, 8].min()), float(r[:, 8].max())] if len(r) else None,
+        }
+
+
+
+def firings(t: np.ndarray, c: np.ndarray, threshold: float) -> list[float]:
+    """Upward crossings of ``threshold`` (linear interpolation); t[0] if c starts above it."""
+    out = [float(t[0])] if len(c) and c[0] >= threshold else []
+    up = np.nonzero((c[:-1] < threshold) & (c[1:] >= threshold))[0]
+    for i in up:
+        out.append(float(t[i] + (threshold - c[i]) / (c[i + 1] - c[i]) * (t[i + 1] - t[i])))
+    return out
+
+
+def period(fire: list[float]) -> float | None:
+    """Mean firing interval, leaving out the first interval (the initial pulse is imposed,
+    not paced) when there are enough firings."""
+    if len(fire) >= 3:
+        return float(np.mean(np.diff(fire[1:])))
+    return float(fire[1] - fire[0]) if len(fire) == 2 else None
+
+
+def pulse_steps(fire: list[float], t: np.ndarray, distance: np.ndarray) -> list[float]:
+    """Distance walked between consecutive firings."""
+    return [float(np.interp(b, t, distance) - np.interp(a, t, distance)) for a, b in zip(fire[:-1], fire[1:])]

@@ -1,0 +1,70 @@
+"""Walking scenes: period/step measurement, and a tiny walking run through the whole pipeline
+(start, settling, contact diagnostics, locomotion.csv) on 1 and 2 ranks."""
+
+import json
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from shellwave import scenes
+from shellwave.locomotion import HEADER, firings, period, pulse_steps
+
+pytestmark = pytest.mark.parallel
+
+
+def test_period_and_steps_of_a_known_signal():
+    T, v = 276.0, 1e-4
+    t = np.arange(0.0, 1500.0, 0.5)
+    c = 0.5 + 0.6 * np.cos(2 * np.pi * t / T)  # starts above threshold: fires at t = 0
+    fire = firings(t, c, 0.5)
+    assert fire[0] == 0.0 and len(fire) == 6
+    assert abs(period(fire) - T) < 1e-2
+    steps = pulse_steps(fire, t, v * t)
+    assert np.allclose(steps[1:], v * T, rtol=1e-4)
+    assert period([0.0]) is None and period([0.0, 3.0]) == 3.0
+
+
+TINY = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=16.0", "output.every=4"]
+
+
+def _run(comm, out):
+    from shellwave.coupled_run import run_coupled
+    return run_coupled(scenes.load("walking-sphere", TINY), out, overwrite=True, comm=comm)
+
+
+@pytest.fixture(scope="module")
+def walking_run(tmp_path_factory):
+    comm = MPI.COMM_WORLD
+    base = tmp_path_factory.mktemp("walk") if comm.rank == 0 else None
+    base = comm.bcast(str(base) if base else None)
+    from pathlib import Path
+    return _run(comm, Path(base) / "world")
+
+
+def test_walking_pipeline(walking_run):
+    out = walking_run
+    s = json.loads((out / "summary.json").read_text())
+    terms = s["active_terms"]
+    for t in ("shell: gravity", "shell: ground contact", "shell: ground friction", "shell: volume penalty"):
+        assert t in terms
+    data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
+    assert list(data.dtype.names) == HEADER and len(data) == s["steps"] + 1
+    # the ground carries the weight (overdamped: up to the small viscous and settling forces)
+    assert np.all(np.abs(data["normal_force_over_weight"] - 1) < 2e-3), data["normal_force_over_weight"]
+    assert np.all(data["max_penetration"] < 0.05 * s["scene"]["shell"]["h"])
+    assert np.all(data["patch_area"] > 0)
+    loco = s["locomotion"]
+    assert loco["firing_times"][0] == 0.0 and abs(np.linalg.norm(loco["direction"]) - 1) < 1e-12
+    assert np.isfinite(data["stored_energy"]).all()
+
+
+def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
+    comm = MPI.COMM_WORLD
+    if comm.size == 1:
+        pytest.skip("the 2-rank session compares with a serial run")
+    serial = _run(MPI.COMM_SELF, tmp_path_factory.mktemp(f"self{comm.rank}"))
+    a = np.genfromtxt(walking_run / "locomotion.csv", delimiter=",", skip_header=1)
+    b = np.genfromtxt(serial / "locomotion.csv", delimiter=",", skip_header=1)
+    scale = np.maximum(np.abs(b).max(axis=0), 1e-30)
+    assert np.all(np.abs(a - b).max(axis=0) / scale < 1e-5), np.abs(a - b).max(axis=0) / scale
