@@ -194,7 +194,10 @@ class CoupledShell:
         """Chord on the kept LU; on failure a fresh Jacobian; then full Newton."""
         sh = self.shell
         u_try = sh.u.x.array.copy()
-        attempts = (["chord"] if not self._refresh else []) + ["fresh", "newton"]
+        # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
+        # nonlinearity (measured: it failed after 30 iterations on most steps): go to Newton
+        middle = [] if sh.opt.ground is not None else ["fresh"]
+        attempts = (["chord"] if not self._refresh else []) + middle + ["newton"]
         for k, how in enumerate(attempts):
             if how == "fresh":
                 sh.request_jacobian()
