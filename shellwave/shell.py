@@ -628,9 +628,10 @@ def continuation(shell: KoiterShell, apply, *, steps: int = 1, max_cuts: int = 8
         except SolverError as e:
             shell.u.x.array[:] = u_good
             cuts += 1
-            if cuts > max_cuts:
+            if cuts > max_cuts or ds < 1e-6:  # (tiny successful steps between failures: a limit point)
                 apply(s)
-                raise SolverError(f"continuation stopped at s={s:.4g} after {max_cuts} step cuts: {e}") from None
+                raise SolverError(f"continuation stopped at s={s:.4g} after {cuts} step cuts in a row "
+                                  f"(increment {ds:.2g}): {e}") from None
             ds *= 0.5
             if log:
                 log(f"continuation: step to s={target:.4g} failed ({e}); cutting the step to {ds:.3g}")
