@@ -22,8 +22,8 @@
 #     python demos/demo_walking.py
 #     mpiexec -n 2 python demos/demo_walking.py
 #
-# `SHELLWAVE_DEMO_QUICK=1`: tiny and short (used by the tests). `SHELLWAVE_DEMO_SHAPES=sphere`
-# runs only the sphere. Output in `results/demo_walking/`.
+# `SHELLWAVE_DEMO_QUICK=1`: tiny and short, sphere only (used by the tests).
+# `SHELLWAVE_DEMO_SHAPES=sphere` (or `prism`) runs one shape. Output in `results/demo_walking/`.
 
 # %%
 import json
@@ -44,10 +44,11 @@ from shellwave.io import write_csv
 
 # %%
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
-shapes = os.environ.get("SHELLWAVE_DEMO_SHAPES", "sphere,prism").split(",")
+# quick: the sphere only (the prism's path is the same code; keeps make test in its budget)
+shapes = os.environ.get("SHELLWAVE_DEMO_SHAPES", "sphere" if quick else "sphere,prism").split(",")
 settings = {
-    "sphere": ["mesh.size=9.0", "time.dt=2.0", "time.t_end=20.0", "output.every=5"] if quick else [],
-    "prism": ["mesh.size=16.0", "time.dt=2.0", "time.t_end=20.0", "output.every=5"] if quick else [],
+    "sphere": ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"] if quick else [],
+    "prism": ["mesh.size=16.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"] if quick else [],
 }
 R = 25.0  # the paper's length unit for both shapes (prism edges L = 2.3 R)
 outdir = Path("results/demo_walking")

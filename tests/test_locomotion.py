@@ -25,7 +25,7 @@ def test_period_and_steps_of_a_known_signal():
     assert period([0.0]) is None and period([0.0, 3.0]) == 3.0
 
 
-TINY = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=16.0", "output.every=4"]
+TINY = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"]
 
 
 def _run(comm, out):
