@@ -509,10 +509,10 @@ class KoiterShell:
             self._contact_forms = [fem.form(f, jit_options=JIT) for f in (
                 self.ground.pressure(self.u) * self.dx,
                 ufl.conditional(ufl.gt(d, 0.0), 1.0, 0.0) * self.dx, one * self.dx)]
+            self._dof_X = self.V.tabulate_dof_coordinates()
         comm = self.mesh.comm
         force, area, area0 = (comm.allreduce(fem.assemble_scalar(f)) for f in self._contact_forms)
-        X = self.V.tabulate_dof_coordinates()
-        x = X + self.u.x.array.reshape(-1, 3)
+        x = self._dof_X + self.u.x.array.reshape(-1, 3)
         pen = comm.allreduce(float((g.height - x @ g.n).max(initial=-np.inf)), op=MPI.MAX)
         return {"normal_force": force, "weight": g.weight_per_area * area0, "patch_area": area,
                 "max_penetration": pen}
