@@ -348,6 +348,7 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
         "chemistry": {"model": model.name, "scheme": cs.chem.scheme, "degree": cs.chem.degree, "dofs": cs.chem.num_dofs,
                       "origin": p0, "distance": method, "jacobian_assemblies": cs.chem.jacobian_assemblies},
         "shell": {"dofs": cs.shell.V.dofmap.index_map.size_global * 3, "terms": cs.shell.terms, **cs.stats,
+                  "negative_curvature_steps": cs.shell.negative_curvature_steps,
                   "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1)},
         "active_terms": active_terms(cs),
         "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,

@@ -232,7 +232,11 @@ class CoupledShell:
         return c.copy() if self.c_old is None else 1.5 * c - 0.5 * self.c_old
 
     def start(self, steps: int = 4) -> None:
-        """Equilibrium for the initial concentration (continuation in its amplitude)."""
+        """Equilibrium for the initial concentration (continuation in its amplitude).
+
+        On the ground the weight is ramped with the activation; where the static continuation
+        meets a limit point (measured: the prism at 0.919 of its weight) the shell is let down
+        the rest of the way by overdamped steps, which pass a snap-through that statics cannot."""
         from shellwave.shell import continuation
 
         c0 = self.chem.c.x.array.copy()
@@ -242,40 +246,86 @@ class CoupledShell:
             mu_f = float(self.shell.ground.friction.value)
             self.shell.ground.friction.value = 0.0  # placed on the ground, not slid there
             rho_g, g0 = self.shell.rho_g, float(self.shell.rho_g.value)
+        reached = [0.0]
 
         def apply(s):  # the activation and, on the ground, the weight (the shell sags a lot)
+            reached[0] = s
             self.c_geom.x.array[:] = s * c0
             if rho_g is not None:
                 rho_g.value = s * g0
+        stopped = None
         try:
             continuation(self.shell, apply, steps=steps, log=log.info)
+        except SolverError as e:
+            if rho_g is None or not str(e).startswith("continuation stopped"):
+                raise
+            stopped = e
         finally:
             self.shell.reuse_jacobian = True
             if mu_f is not None:
                 self.shell.ground.friction.value = mu_f
         if rho_g is not None:
+            if stopped is not None:
+                log.info("%s; going on with overdamped loading from s=%.4g", stopped, reached[0])
             self.shell.reuse_jacobian = False
             try:
-                self._settle()
+                self._settle(apply, reached[0])
             finally:
                 self.shell.reuse_jacobian = True
         self._refresh = True
         self.u_old[:] = self.shell.u.x.array
         self._geometry_changed()
 
-    def _settle(self, max_steps: int = 400) -> None:
+    def _settle(self, apply, s: float = 1.0, max_steps: int = 1500) -> None:
         """Overdamped steps with the chemistry frozen until the shell rests on the ground
         (the continuation's viscous anchor at the initial state held it back): until no node
-        moves by more than 10 ε per step (ε the friction slip; below it is the stick creep)."""
+        moves by more than 10 ε per step (ε the friction slip; below it is the stick creep).
+
+        Below full load (s < 1) each step also raises the load. A step that fails is retried
+        with 4× the viscosity (a shorter pseudo-time step) and half the load increment; the
+        viscosity relaxes back once steps are easy, and rest is only judged at the scene's."""
+        from shellwave.timestepping import _reason_name
+
         sh = self.shell
         tol = 10 * float(sh.ground.eps.value)
-        for k in range(1, max_steps + 1):
-            sh.viscous_step()
-            du = self.mesh.comm.allreduce(float(np.abs(sh.u.x.array - sh.u_prev.x.array).max(initial=0.0)), op=MPI.MAX)
-            if du < tol:
+        eta0 = float(sh.eta.value)
+        ds, k, du = 1.0 / 16, 0, np.inf
+        while k < max_steps:
+            target = min(1.0, s + ds)
+            if target != s:
+                apply(target)
+            u_n = sh.u.x.array.copy()
+            sh.u_prev.x.array[:] = u_n
+            its = sh.solve(raise_on_failure=False)
+            if its < 0:
+                reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
+                sh.u.x.array[:] = u_n
+                apply(s)
+                if sh.eta.value > 1e4 * eta0:
+                    raise SolverError(f"settling on the ground failed at load s={s:.4g}: the overdamped step "
+                                      f"did not converge at 10^4 times the viscosity ({reason})")
+                sh.eta.value *= 4.0
+                ds *= 0.5
+                log.info("settling: overdamped step at s=%.4g failed (%s); viscosity ×%g, load step %.3g",
+                         target, reason, float(sh.eta.value) / eta0, ds)
+                continue
+            k, s = k + 1, target
+            du = self.mesh.comm.allreduce(float(np.abs(sh.u.x.array - u_n).max(initial=0.0)), op=MPI.MAX)
+            if its <= 6 and sh.eta.value > eta0:
+                sh.eta.value = max(eta0, 0.5 * float(sh.eta.value))
+            if its <= 4:
+                ds = min(2 * ds, 1.0 / 16)
+            if s >= 1.0 and sh.eta.value == eta0 and du < tol:
                 break
             if k % 20 == 0:
-                log.info("settling on the ground: %d overdamped steps, last change %.2g ℓ", k, du / self.length)
+                log.info("settling on the ground: %d overdamped steps, load s=%.4g, viscosity ×%g, last change "
+                         "%.2g ℓ", k, s, float(sh.eta.value) / eta0, du / self.length)
+        else:
+            if s < 1.0:
+                raise SolverError(f"settling on the ground: the full weight is not reached after {max_steps} "
+                                  f"overdamped steps (load s={s:.4g})")
+            log.warning("settling on the ground: still moving after %d overdamped steps (last change %.2g ℓ); "
+                        "going on", max_steps, du / self.length)
         st = sh.contact_state()
         log.info("settled on the ground in %d overdamped steps (last change %.2g ℓ): normal force/weight %.6f, "
                  "patch area %.4g, max penetration %.3g", k, du / self.length, st["normal_force"] / st["weight"],

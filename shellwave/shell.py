@@ -168,6 +168,7 @@ class KoiterShell:
         g = self.opt.ground
         self._friction = g is not None and g.friction > 0
         self.u_prev = fem.Function(self.V, name="u_prev") if self.opt.viscosity > 0 or self._friction else None
+        self.eta = None  # the viscosity Constant, when built
         # state from which edge-moment rotations are measured (reset at every solve())
         self.u_moment_ref = fem.Function(self.V, name="u_moment_ref") if edge_moments else None
         self.bcs = list(bcs(self.V)) if callable(bcs) else list(bcs)
@@ -282,7 +283,9 @@ class KoiterShell:
                 E += self.ground.friction_energy(self.u, self.u_prev) * self.dx
                 self.terms.append("ground friction")
         if o.viscosity > 0:
-            E += 0.5 * o.viscosity * ufl.dot(self.u - self.u_prev, self.u - self.u_prev) * self.dx
+            # a Constant: the start raises it (a shorter pseudo-time step) to pass limit points
+            self.eta = fem.Constant(mesh, PETSc.ScalarType(o.viscosity))
+            E += 0.5 * self.eta * ufl.dot(self.u - self.u_prev, self.u - self.u_prev) * self.dx
             self.terms.append("viscous increment")
         return E
 
@@ -361,6 +364,7 @@ class KoiterShell:
             # contact and friction are far from quadratic: a line search on the energy (the
             # problem is a minimisation) instead of on ‖F‖, which stalls at the friction kink
             self.snes.setObjective(self._objective)
+            self.snes.setLineSearchPreCheck(self._descent_precheck)
         set_from_options(self.snes, pre, defaults)
         if self._sherman_morrison:
             ksp = self.snes.getKSP()
@@ -370,12 +374,21 @@ class KoiterShell:
             pc.setPythonContext(_ShermanMorrison(self))
         self.iterations_total = 0
         self.jacobian_assemblies = 0
+        self.negative_curvature_steps = 0
         # chord mode (coupled time loops): keep the Jacobian and its LU across iterations and
         # solves until request_jacobian() (petsc4py has no SNESSetLagJacobian)
         self.reuse_jacobian = False
         self._jacobian_stale = True
         self.timings = {"residual": 0.0, "jacobian": 0.0}
         self.counts = {"residual": 0, "jacobian": 0}
+
+    def _descent_precheck(self, x, y):
+        # SNES steps x - λy. An uphill Newton direction (Fᵀy < 0) means yᵀJy < 0: the
+        # Hessian is indefinite (measured: a prism buckling under its weight). -y then goes
+        # downhill along negative curvature, where a line search on the energy finds a step.
+        if self.b.dot(y) < 0:
+            y.scale(-1.0)
+            self.negative_curvature_steps += 1
 
     def _objective(self, snes, x):
         self._assign(x)

@@ -68,3 +68,21 @@ def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
     b = np.genfromtxt(serial / "locomotion.csv", delimiter=",", skip_header=1)
     scale = np.maximum(np.abs(b).max(axis=0), 1e-30)
     assert np.all(np.abs(a - b).max(axis=0) / scale < 1e-5), np.abs(a - b).max(axis=0) / scale
+
+
+def test_prism_settles_under_its_weight(tmp_path_factory):
+    """The prism sags far under its weight (ρgL³/D ≈ 1100 at L = 57.5): its faces buckle on the
+    way, Newton meets uphill directions (an indefinite Hessian: without the descent pre-check
+    the start stopped at a limit point at 0.919 of the weight) and still ends at rest with the
+    weight carried by the ground."""
+    from pathlib import Path
+    from shellwave.coupled_run import run_coupled
+    comm = MPI.COMM_WORLD
+    base = tmp_path_factory.mktemp("prism") if comm.rank == 0 else None
+    out = Path(comm.bcast(str(base) if base else None)) / "prism"
+    run_coupled(scenes.load("walking-prism", ["mesh.size=10.0", "time.t_end=1.0"]), out, overwrite=True, comm=comm)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["shell"]["negative_curvature_steps"] > 0
+    data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
+    assert np.all(np.abs(data["normal_force_over_weight"] - 1) < 1e-3), data["normal_force_over_weight"]
+    assert np.isfinite(data["stored_energy"]).all() and np.all(data["patch_area"] > 0)
