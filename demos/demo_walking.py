@@ -26,11 +26,8 @@
 # `SHELLWAVE_DEMO_SHAPES=sphere` (or `prism`) runs one shape. Output in `results/demo_walking/`.
 
 # %%
-import json
 import os
 from pathlib import Path
-
-import numpy as np
 
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
@@ -38,6 +35,7 @@ from mpi4py import MPI
 from shellwave import scenes
 from shellwave.coupled_run import run_coupled
 from shellwave.io import write_csv
+from shellwave.locomotion import WALKING_TABLE, walking_figure
 
 # %% [markdown]
 # ## Parameters
@@ -70,36 +68,8 @@ for shape in shapes:
 
 # %%
 if comm.rank == 0:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(shapes), figsize=(5.5 * len(shapes), 4), squeeze=False)
-    table = []
-    for ax, shape in zip(axes[0], shapes):
-        for mode, style in (("sensitive", "-"), ("insensitive", "--")):
-            out = runs[(shape, mode)]
-            s = json.loads((out / "summary.json").read_text())
-            loco = s["locomotion"]
-            data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
-            ell = s["scene"]["mesh"].get("R") or s["scene"]["mesh"].get("a")
-            T = loco["period"] or float("nan")
-            dist_R = data["distance"] * ell / R
-            ax.plot(data["t"] / T if np.isfinite(T) else data["t"], dist_R, style, label=f"{mode} (T = {T:.4g})")
-            steps = [v * ell / R for v in loco["displacement_per_pulse_over_length"]]
-            table.append([shape, mode, T, len(steps), loco["pulses_forward"],
-                          float(np.mean(steps)) if steps else float("nan"), float(dist_R[-1]),
-                          loco["max_penetration_over_h"], *loco["normal_force_over_weight_range"],
-                          s["wall_time"]["loop"]])
-        ax.set_xlabel("t / T" if np.isfinite(T) else "t")
-        ax.set_ylabel("distance along the wave / R")
-        ax.set_title(f"walking {shape}")
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(outdir / "trajectories.png", dpi=130)
-    header = ["shape", "mode", "period", "pulses", "pulses_forward", "mean_step_R", "distance_R",
-              "max_penetration_over_h", "N_over_W_min", "N_over_W_max", "loop_wall_s"]
-    write_csv(comm, outdir / "walking.csv", header, table)
+    table = walking_figure(runs, outdir / "trajectories.png", R=R)
+    write_csv(comm, outdir / "walking.csv", WALKING_TABLE, table)
     for row in table:
         print("{} {:<11} T = {:.4g}  pulses {} ({} forward)  mean step {:.3g} R  distance {:.3g} R  "
               "max pen {:.2g} h  N/W {:.4f}..{:.4f}  loop {:.0f}s".format(*row))

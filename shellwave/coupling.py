@@ -115,6 +115,7 @@ class CoupledShell:
         if self.chem.scheme == "leapfrog" and self.opt.mode == "sensitive":
             raise InputError("chemistry.scheme: leapfrog assumes a fixed geometry; use 'cn' for deformation-sensitive runs")
         self.u_old = self.shell.u.x.array.copy()   # uⁿ⁻¹ for the predictor
+        self._dt_old: float | None = None           # the step that led from u_old to u
         self.c_old = None                          # cⁿ⁻¹ for the FHN midpoint extrapolation
         self.times = StepTimes()
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
@@ -130,7 +131,7 @@ class CoupledShell:
 
     def snapshot(self) -> dict:
         s = {"chem": self.chem.snapshot(), "u": self.shell.u.x.array.copy(), "u_old": self.u_old.copy(),
-             "c_old": None if self.c_old is None else self.c_old.copy()}
+             "c_old": None if self.c_old is None else self.c_old.copy(), "dt_old": self._dt_old}
         if self.shell.u_prev is not None:
             s["u_prev"] = self.shell.u_prev.x.array.copy()
         return s
@@ -140,6 +141,7 @@ class CoupledShell:
         self.shell.u.x.array[:] = s["u"]
         self.u_old[:] = s["u_old"]
         self.c_old = None if s["c_old"] is None else s["c_old"].copy()
+        self._dt_old = s.get("dt_old")
         if self.shell.u_prev is not None and "u_prev" in s:
             self.shell.u_prev.x.array[:] = s["u_prev"]
         self._geometry_changed()
@@ -149,13 +151,17 @@ class CoupledShell:
             self.chem.geometry_changed()
 
     # -- shell ----------------------------------------------------------------------------
-    def equilibrate(self, c: np.ndarray, *, predict: bool = True) -> int:
-        """Shell equilibrium for the concentration array ``c`` (warm start, chord, refresh)."""
+    def equilibrate(self, c: np.ndarray, *, predict: bool = True, dt: float | None = None) -> int:
+        """Shell equilibrium for the concentration array ``c`` (warm start, chord, refresh).
+
+        The predictor extrapolates linearly from the last step, scaled by the step ratio
+        dt / (that step's dt), so a cut step after a large jump is not thrown twice as far."""
         sh = self.shell
         self.c_geom.x.array[:] = c
         u_start = sh.u.x.array.copy()
         if predict:
-            sh.u.x.array[:] = 2 * u_start - self.u_old
+            r = 1.0 if dt is None or self._dt_old is None else dt / self._dt_old
+            sh.u.x.array[:] = 2 * u_start - self.u_old if r == 1.0 else u_start + r * (u_start - self.u_old)
         t0 = time.perf_counter()
         ev0 = {e: _event(e) for e in ("MatLUFactorNum", "MatLUFactorSym", "MatSolve")}
         r0, j0 = sh.timings["residual"], sh.timings["jacobian"]
@@ -173,6 +179,8 @@ class CoupledShell:
             T["shell_solve"] += solve
             T["shell_other"] += time.perf_counter() - t0 - res - jac - fact - solve
         self.u_old[:] = u_start
+        if dt is not None:
+            self._dt_old = dt
         self.stats["shell_solves"] += 1
         self.stats["shell_iterations"] += its
         self.stats["max_shell_iterations"] = max(self.stats["max_shell_iterations"], its)
@@ -191,34 +199,40 @@ class CoupledShell:
         return its
 
     def _solve_with_refresh(self, u_start: np.ndarray) -> int:
-        """Chord on the kept LU; on failure a fresh Jacobian; then full Newton."""
+        """Chord on the kept LU; on failure a fresh Jacobian; then full Newton from the
+        predictor and, last, full Newton from the last state (a predictor after a snap-through
+        can land far from the next equilibrium)."""
         sh = self.shell
         u_try = sh.u.x.array.copy()
         # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
         # nonlinearity (measured: it failed after 30 iterations on most steps): go to Newton
         middle = [] if sh.opt.ground is not None else ["fresh"]
         attempts = (["chord"] if not self._refresh else []) + middle + ["newton"]
+        if not np.array_equal(u_try, u_start):
+            attempts.append("newton from the last state")
         for k, how in enumerate(attempts):
             if how == "fresh":
                 sh.request_jacobian()
                 self.stats["jacobian_refreshes"] += 1
-            sh.reuse_jacobian = how != "newton"
+            sh.reuse_jacobian = not how.startswith("newton")
+            if how == "newton from the last state":
+                sh.u.x.array[:] = u_start
             if sh.u_prev is not None:
                 sh.u_prev.x.array[:] = u_start
             its = sh.solve(raise_on_failure=False)
             sh.reuse_jacobian = True
             if its >= 0:
-                self._refresh = how == "newton"  # the kept LU is Newton's last, refresh next time
+                self._refresh = how.startswith("newton")  # the kept LU is Newton's last, refresh next time
                 return its
             from shellwave.timestepping import _reason_name
             reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
             sh.u.x.array[:] = u_try if k == 0 else u_start
-            if how != "newton":
+            if k + 1 < len(attempts):
                 log.info("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,
                          attempts[k + 1])
         sh.u.x.array[:] = u_start
         self._refresh = True
-        raise SolverError(f"shell SNES failed at t={self.t:.6g} (chord, fresh Jacobian and Newton): {reason}")
+        raise SolverError(f"shell SNES failed at t={self.t:.6g} ({', '.join(attempts)}): {reason}")
 
     # -- coupled step ---------------------------------------------------------------------
     @property
@@ -333,7 +347,7 @@ class CoupledShell:
 
     def _raw_step(self, dt: float) -> None:
         if self._midpoint:
-            self.equilibrate(self._midpoint_concentration(dt))
+            self.equilibrate(self._midpoint_concentration(dt), dt=dt)
             self._geometry_changed()
         c_n = self.chem.c.x.array.copy()
         t0 = time.perf_counter()
@@ -341,7 +355,7 @@ class CoupledShell:
         self.times.t["chemistry"] += time.perf_counter() - t0
         self.c_old = c_n
         if not self._midpoint:  # lie / insensitive: the geometry follows c^{n+1}
-            self.equilibrate(self.chem.c.x.array)
+            self.equilibrate(self.chem.c.x.array, dt=dt)
             self._geometry_changed()
 
     def step(self) -> None:
@@ -357,6 +371,10 @@ class CoupledShell:
         snap = self.snapshot()
         if self.chem.scheme != "leapfrog":
             self.chem.set_dt(dt)
+        eta = self.shell.eta
+        if eta is not None:  # the scene's viscosity is η/Δt at its Δt: a cut step is stiffer
+            eta0 = self.shell.opt.viscosity
+            eta.value = eta0 * self.dt / dt
         try:
             self._raw_step(dt)
         except SolverError as e:
@@ -368,6 +386,9 @@ class CoupledShell:
             log.info("step cut: t=%.6g dt=%.3g -> %.3g (%s)", snap["chem"]["t"], dt, dt / 2, e)
             self._step(dt / 2, level + 1)
             self._step(dt / 2, level + 1)
+        finally:
+            if eta is not None:
+                eta.value = eta0
 
     @contextmanager
     def synced(self):

@@ -96,3 +96,49 @@ def period(fire: list[float]) -> float | None:
 def pulse_steps(fire: list[float], t: np.ndarray, distance: np.ndarray) -> list[float]:
     """Distance walked between consecutive firings."""
     return [float(np.interp(b, t, distance) - np.interp(a, t, distance)) for a, b in zip(fire[:-1], fire[1:])]
+
+
+WALKING_TABLE = ["shape", "mode", "period", "pulses", "pulses_forward", "mean_step_R", "distance_R",
+                 "max_penetration_over_h", "N_over_W_min", "N_over_W_max", "loop_wall_s"]
+
+
+def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
+    """Fig. 3a from finished runs: distance/R against t/T per shape, both modes on one axis.
+
+    ``runs`` maps (shape, mode) to a run folder; returns the rows of WALKING_TABLE (rank 0 only:
+    reads files, writes ``png``)."""
+    import json
+    from pathlib import Path
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shapes = list(dict.fromkeys(s for s, _ in runs))
+    fig, axes = plt.subplots(1, len(shapes), figsize=(5.5 * len(shapes), 4), squeeze=False)
+    table = []
+    for ax, shp in zip(axes[0], shapes):
+        for mode, style in (("sensitive", "-"), ("insensitive", "--")):
+            if (shp, mode) not in runs:
+                continue
+            out = Path(runs[(shp, mode)])
+            s = json.loads((out / "summary.json").read_text())
+            loco = s["locomotion"]
+            data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
+            ell = s["scene"]["mesh"].get("R") or s["scene"]["mesh"].get("a")
+            T = loco["period"] or float("nan")
+            dist_R = data["distance"] * ell / R
+            ax.plot(data["t"] / T if np.isfinite(T) else data["t"], dist_R, style, label=f"{mode} (T = {T:.4g})")
+            steps = [v * ell / R for v in loco["displacement_per_pulse_over_length"]]
+            table.append([shp, mode, T, len(steps), loco["pulses_forward"],
+                          float(np.mean(steps)) if steps else float("nan"), float(dist_R[-1]),
+                          loco["max_penetration_over_h"], *loco["normal_force_over_weight_range"],
+                          s["wall_time"]["loop"]])
+        ax.set_xlabel("t / T" if np.isfinite(T) else "t")
+        ax.set_ylabel("distance along the wave / R")
+        ax.set_title(f"walking {shp}")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+    return table
