@@ -309,8 +309,7 @@ class CoupledShell:
             if target != s:
                 apply(target)
             u_n = sh.u.x.array.copy()
-            sh.u_prev.x.array[:] = u_n
-            its = sh.solve(raise_on_failure=False)
+            its = sh.viscous_step(raise_on_failure=False)
             if its < 0:
                 reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
                 sh.u.x.array[:] = u_n

@@ -283,7 +283,7 @@ class KoiterShell:
                 E += self.ground.friction_energy(self.u, self.u_prev) * self.dx
                 self.terms.append("ground friction")
         if o.viscosity > 0:
-            # a Constant: the start raises it (a shorter pseudo-time step) to pass limit points
+            # a Constant: settling and step cuts raise it (a shorter pseudo-time step)
             self.eta = fem.Constant(mesh, PETSc.ScalarType(o.viscosity))
             E += 0.5 * self.eta * ufl.dot(self.u - self.u_prev, self.u - self.u_prev) * self.dx
             self.terms.append("viscous increment")
@@ -485,12 +485,12 @@ class KoiterShell:
         self.u.x.scatter_forward()
         return its
 
-    def viscous_step(self) -> int:
+    def viscous_step(self, raise_on_failure: bool = True) -> int:
         """One overdamped step: minimise E + η/(2Δt)‖u - uⁿ‖² from uⁿ = the current u."""
         if self.u_prev is None:
             raise InputError("shell.viscosity: the viscous step needs viscosity > 0 (or friction)")
         self.u_prev.x.array[:] = self.u.x.array
-        return self.solve()
+        return self.solve(raise_on_failure=raise_on_failure)
 
     def energy_value(self) -> float:
         e = self.mesh.comm.allreduce(fem.assemble_scalar(self._E))
