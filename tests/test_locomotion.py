@@ -81,6 +81,7 @@ def test_prism_settles_under_its_weight(tmp_path_factory):
     base = tmp_path_factory.mktemp("prism") if comm.rank == 0 else None
     out = Path(comm.bcast(str(base) if base else None)) / "prism"
     run_coupled(scenes.load("walking-prism", ["mesh.size=10.0", "time.t_end=1.0"]), out, overwrite=True, comm=comm)
+    comm.barrier()  # rank 0 writes summary.json and locomotion.csv
     s = json.loads((out / "summary.json").read_text())
     assert s["shell"]["negative_curvature_steps"] > 0
     data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
