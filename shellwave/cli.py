@@ -40,6 +40,7 @@ def _split_petsc(argv: list[str]) -> tuple[list[str], dict[str, str]]:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="shellwave", description="Chemical waves on active deformable shells.")
     p.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
+    p.add_argument("-v", "--verbose", action="store_true", help="also solver debug lines (e.g. relaxation steps)")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scene (default: the built-in default scene)")
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     from shellwave.errors import InputError, ShellwaveError, SolverError
 
     comm = MPI.COMM_WORLD
-    level = logging.WARNING if args.quiet else logging.INFO
+    level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
     logging.basicConfig(level=level if comm.rank == 0 else logging.WARNING, format="%(message)s", stream=sys.stdout)
     opts = PETSc.Options()
     for k, val in petsc_opts.items():

@@ -81,7 +81,8 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
     chem_petsc = {k[len("chem_"):]: v for k, v in scene.petsc.items() if k.startswith("chem_")}
     return CoupledShell(surface.mesh, build_model(scene), mat, A_C=sh.A_C, A_I=sh.A_I, dt=scene.time.dt, length=ell,
                         options=CouplingOptions(mode=cp.mode, splitting=cp.splitting, refresh_its=cp.refresh_its,
-                                                max_cuts=cp.max_cuts, shell_rtol=cp.shell_rtol),
+                                                max_cuts=cp.max_cuts, shell_rtol=cp.shell_rtol,
+                                                relax_steps=cp.relax_steps),
                         shell_options=opts, bcs=bcs,
                         chem_kwargs=dict(degree=ch.degree, scheme=ch.scheme or None, petsc_options=chem_petsc))
 

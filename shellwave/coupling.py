@@ -22,7 +22,10 @@ Shell solves keep the Jacobian and its LU across steps (a chord method: SNES lag
 factorisation persists) and start from the extrapolation 2uⁿ − uⁿ⁻¹. The Jacobian is refreshed
 when a solve needed more than ``refresh_its`` iterations or failed. A failure of the shell or
 of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts`` levels)
-with a log line; beyond that the step fails with the solvers' reasons.
+with a log line; beyond that the step fails with the solvers' reasons. With a viscous term,
+a failed shell solve is first retried as an overdamped relaxation at the frozen chemistry
+(``relax_steps`` pseudo-steps, viscosity raised where needed): a snap-through the single
+incremental step cannot follow (``KoiterShell._relax``; counted in stats "relaxations").
 
 Rigid modes of a free shell are removed by the viscous increment η/(2Δt)‖u − uⁿ‖² (the
 overdamped dynamics of the paper): the activation is self-equilibrated, so the drag sums to
@@ -63,6 +66,7 @@ class CouplingOptions:
     refresh_its: int = 8        # refresh the shell Jacobian after a solve with more iterations (or more
                                 # than half the measured cost of a refresh in iterations)
     max_cuts: int = 4           # step-cut levels (Δt/2^k) before giving up
+    relax_steps: int = 200      # overdamped pseudo-steps a failed shell solve may relax by (0: none)
     # a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖ (F₀: the imbalance this step's change of c
     # left after the predictor), or below the floor shell_atol × Y h ℓ. The residual is
     # always measured afresh, so these errors do not accumulate over steps.
@@ -119,7 +123,7 @@ class CoupledShell:
         self.c_old = None                          # cⁿ⁻¹ for the FHN midpoint extrapolation
         self.times = StepTimes()
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
-                      "step_cuts": 0, "max_shell_iterations": 0}
+                      "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0}
         self._refresh = True
         self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
         self._iter_cost = None      # seconds of one chord iteration (residual + solve)
@@ -232,7 +236,69 @@ class CoupledShell:
                          attempts[k + 1])
         sh.u.x.array[:] = u_start
         self._refresh = True
+        if sh.eta is not None and self.opt.relax_steps > 0:
+            log.info("shell: newton failed (%s) at t=%.4g; trying overdamped relaxation", reason, self.t)
+            its = self._relax(u_start)
+            if its >= 0:
+                return its
+            attempts.append("relaxation")
+            reason = self._relax_failure
         raise SolverError(f"shell SNES failed at t={self.t:.6g} ({', '.join(attempts)}): {reason}")
+
+    def _relax(self, u_start: np.ndarray) -> int:
+        """Overdamped relaxation at the new (frozen) chemistry, for a snap-through that one
+        incremental step at the scene's viscosity η cannot follow (its Hessian + η is indefinite:
+        measured on the walking prism, Newton then creeps downhill for 100+ iterations).
+
+        Pseudo-steps, each anchored at the last state (viscous and friction terms), with η raised
+        ×4 until a step converges and lowered ×4 after easy ones; done when a step converges at
+        the scene's η. The shell's relaxation time is far below the wave's (MODEL.md §1.5), so the
+        chemistry waits. Returns the Newton iterations spent, or -1 (state put back)."""
+        from shellwave.timestepping import _reason_name
+
+        sh = self.shell
+        eta0, m, total = float(sh.eta.value), 4.0, 0
+        wait, easy, fails = 1, 0, 0  # easy steps before η is lowered; doubled after each failure (no ping-pong)
+        sh.u.x.array[:] = u_start
+        sh.reuse_jacobian = False  # Newton: η changes the Jacobian
+        self._relax_failure = "did not settle"
+        try:
+            for k in range(self.opt.relax_steps):
+                sh.eta.value = eta0 * m
+                u_n = sh.u.x.array.copy()
+                sh.u_prev.x.array[:] = u_n
+                its = sh.solve(raise_on_failure=False)
+                log.debug("relaxation step %d: viscosity ×%g, %d iterations", k, m, its)
+                if its < 0:
+                    sh.u.x.array[:] = u_n
+                    fails += 1
+                    # (measured on the ascidian: relaxations that succeed fail ≤ 5 pseudo-steps)
+                    if m >= 4.0**7 or fails >= 8:
+                        why = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
+                        self._relax_failure = (f"relaxation gave up after {why} ("
+                                               + _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
+                                               + ")")
+                        break
+                    m *= 4.0
+                    wait, easy = min(2 * wait, 16), 0
+                    continue
+                total += its
+                if m == 1.0:
+                    self.stats["relaxations"] += 1
+                    self.stats["relaxation_steps"] += k + 1
+                    log.info("shell: relaxed at t=%.4g in %d overdamped pseudo-steps (%d Newton iterations)",
+                             self.t, k + 1, total)
+                    return total
+                easy = easy + 1 if its <= 6 else 0
+                if easy >= wait:
+                    m, easy = max(1.0, m / 4.0), 0
+            else:
+                self._relax_failure = f"not at rest after {self.opt.relax_steps} relaxation steps"
+        finally:
+            sh.eta.value = eta0
+            sh.reuse_jacobian = True
+        sh.u.x.array[:] = u_start
+        return -1
 
     # -- coupled step ---------------------------------------------------------------------
     @property

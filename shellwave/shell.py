@@ -16,7 +16,7 @@ expressions at u = 0, so the undeformed mesh has exactly zero energy and residua
 Lagrange elements are only C0, so the curvature is elementwise and the missing C1
 continuity is restored on interior edges (C0 interior penalty, as for the biharmonic):
 
-    -∫_E {μ·M·μ} (θ - θ̄) ds + β D/(2 h_E) ∫_E (θ - θ̄)² ds,   θ = ½[N⁺·F⁻μ⁻ + N⁻·F⁺μ⁺]
+    -∫_E {μ·M·μ} (θ - θ̄) ds + β D/(2 h_E) ∫_E (θ - θ̄)² ds,   θ = {|Fμ|} atan2(½[N⁺·t⁻ + N⁻·t⁺], N⁺·N⁻)
 
 θ is the hinge angle between neighbouring cells (μ the in-surface conormal), θ̄ its rest
 value (times the same chemical factor as b̄), M = ∂W_B/∂b the bending moment. Dropping the
@@ -117,8 +117,17 @@ def kinematics(mesh, u=None) -> Kinematics:
 
 
 def hinge_angle(k: Kinematics, mu) -> object:
-    """θ = ½[N⁺·F⁻μ⁻ + N⁻·F⁺μ⁺] on interior facets (≈ the angle between the cells)."""
-    return 0.5 * (ufl.dot(k.N("+"), k.F("-") * mu("-")) + ufl.dot(k.N("-"), k.F("+") * mu("+")))
+    """θ = ρ φ on interior facets: φ = atan2(½[N⁺·t⁻ + N⁻·t⁺], N⁺·N⁻) the angle between the
+    cells (t = Fμ/ρ the deformed unit conormals), ρ = {|Fμ|} the stretch across the edge.
+
+    ρ φ scales like the covariant curvature (a uniformly scaled surface keeps φ, and b̄ = (1 - A_I c)
+    b̄₀ is matched by the same factor on θ̄). The plain C0-IP measure ½[N⁺·F⁻μ⁻ + N⁻·F⁺μ⁺] = ρ sin φ
+    equals ρ φ to O(φ³) on smooth surfaces but is not monotone beyond 90°: a prism's 120° edge had the
+    measure of a 60° one and a cube's 90° edge had no hinge stiffness (d sin φ/dφ = 0)."""
+    tm, tp = k.F("-") * mu("-"), k.F("+") * mu("+")
+    rm, rp = ufl.sqrt(ufl.dot(tm, tm)), ufl.sqrt(ufl.dot(tp, tp))
+    sin = 0.5 * (ufl.dot(k.N("+"), tm) / rm + ufl.dot(k.N("-"), tp) / rp)
+    return 0.5 * (rm + rp) * ufl.atan2(sin, ufl.dot(k.N("+"), k.N("-")))
 
 
 @dataclass

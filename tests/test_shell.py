@@ -133,3 +133,25 @@ def test_one_and_two_ranks_agree():
     assert abs(radii["world"][0] - radii["self"][0]) < 1e-12
     assert abs(radii["world"][1] - radii["self"][1]) < 1e-12 * abs(radii["self"][1])
     assert radii["world"][2] == radii["self"][2]
+
+
+@pytest.mark.parametrize("kind,exact", [
+    # cube: 12 edges of length 1 folded by π/2; prism (a = length = 1): 3 long edges folded by
+    # 2π/3 and 6 end edges by π/2
+    ("cube", 12 * np.pi / 2),
+    ("prism", 3 * 2 * np.pi / 3 + 6 * np.pi / 2),
+])
+def test_hinge_angle_is_the_fold_angle_of_sharp_edges(kind, exact):
+    """∫ θ ds over the interior edges of the undeformed faceted mesh = Σ length × fold angle.
+    The sine measure ½[N⁺·μ⁻ + N⁻·μ⁺] gives 12 (cube) and 3·sin(2π/3) + 6 (prism) instead."""
+    import ufl
+    from dolfinx import fem
+    from mpi4py import MPI
+
+    from shellwave import meshes
+    from shellwave.shell import hinge_angle, kinematics
+
+    mesh = meshes.build(kind, size=0.25, order=1).mesh
+    theta = hinge_angle(kinematics(mesh), ufl.FacetNormal(mesh))
+    total = mesh.comm.allreduce(fem.assemble_scalar(fem.form(theta * ufl.dS)), op=MPI.SUM)
+    assert abs(abs(total) - exact) < 1e-10 * exact
