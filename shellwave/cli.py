@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from shellwave.errors import InputError, ShellwaveError, SolverError
+    from shellwave.errors import InputError, Interrupted, ShellwaveError, SolverError
 
     comm = MPI.COMM_WORLD
     level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
@@ -121,6 +121,10 @@ def main(argv: list[str] | None = None) -> int:
         if comm.rank == 0:
             print(f"shellwave: solver failed: {e}", file=sys.stderr)
         return 3
+    except Interrupted as e:
+        if comm.rank == 0:
+            print(f"shellwave: {e}", file=sys.stderr)
+        return 130
     except ShellwaveError as e:
         if comm.rank == 0:
             print(f"shellwave: error: {e}", file=sys.stderr)

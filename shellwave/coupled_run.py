@@ -25,7 +25,10 @@ import json
 import logging
 import math
 import os
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +44,7 @@ from shellwave.contact import Ground, resting_height
 from shellwave.locomotion import HEADER, Tracker
 from shellwave.coupling import CoupledShell, CouplingOptions
 from shellwave.diagnostics import ArrivalTimes
-from shellwave.errors import InputError, SolverError
+from shellwave.errors import InputError, Interrupted, SolverError
 from shellwave.geodesics import distance_function, origin_point, resolve_method
 from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.scenes import Scene
@@ -101,6 +104,32 @@ def active_terms(cs: CoupledShell) -> list[str]:
     from shellwave.simulation import active_terms as chem_terms
     return chem_terms(cs.chem) + [f"shell: {t}" for t in cs.shell.terms] + [
         f"coupling: {cs.opt.mode}, {cs.opt.splitting if cs.opt.mode == 'sensitive' else 'one-way'}"]
+
+
+@contextmanager
+def stop_requests():
+    """SIGINT/SIGTERM (Ctrl-C, a batch system's time limit) only ask the loop to stop after the
+    current step, so output files are closed and a checkpoint is written; a second signal
+    interrupts at once. Yields a callable: has any rank been asked to stop?"""
+    asked = [False]
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda comm: False
+        return
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def handler(signum, frame):
+        if asked[0]:
+            raise KeyboardInterrupt
+        asked[0] = True
+        log.warning("%s: stopping after this step (a checkpoint is kept); signal again to abort",
+                    signal.Signals(signum).name)
+    for s in old:
+        signal.signal(s, handler)
+    try:
+        yield lambda comm: comm.allreduce(asked[0], op=MPI.LOR)  # all ranks stop at the same step
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 # -- checkpoints -----------------------------------------------------------------------------
@@ -288,37 +317,44 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
     every, ck_every = scene.output.every, scene.time.checkpoint_every
     t_loop, report = time.perf_counter(), max(1, (nsteps - step0) // 20)
     n = step0
-    try:
-        for n in range(step0 + 1, nsteps + 1):
-            its0 = cs.stats["shell_iterations"]
-            cs.step()
-            t1 = time.perf_counter()
-            arrival.update(cs.t, cs.chem.c.x.array)
-            if tracker:
-                tracker.record(cs.t)
-            rows.append([cs.t, float(cs.chem.c.x.petsc_vec.max()[1]), cs.stats["shell_iterations"] - its0,
-                         cs.stats["jacobian_refreshes"]])
-            phases.add("diagnostics", time.perf_counter() - t1)
-            if n % every == 0 or n == nsteps:
-                output(n, cs.t)
-            if ck_every and n % ck_every == 0:
+    with stop_requests() as stop_asked:
+        try:
+            for n in range(step0 + 1, nsteps + 1):
+                its0 = cs.stats["shell_iterations"]
+                cs.step()
                 t1 = time.perf_counter()
-                save_checkpoint(outdir, cs, arrival, meta_now(n), comm)
-                phases.add("checkpoint", time.perf_counter() - t1)
-            if (n - step0) % report == 0 or n == nsteps:
-                el = time.perf_counter() - t_loop
-                log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
-                         rows[-1][1], rows[-1][2], el, el / (n - step0) * (nsteps - n))
-            if stop_after is not None and n - step0 >= stop_after:
-                if writer:
-                    writer.close()
-                return outdir
-    except SolverError as e:
-        # cs holds the last good state (the failed step was restored): keep it resumable
-        save_checkpoint(outdir, cs, arrival, meta_now(n - 1), comm)
-        if writer:
-            writer.close()
-        raise SolverError(f"{e}; last good state (step {n - 1}) saved in {outdir}/checkpoint") from None
+                arrival.update(cs.t, cs.chem.c.x.array)
+                if tracker:
+                    tracker.record(cs.t)
+                rows.append([cs.t, float(cs.chem.c.x.petsc_vec.max()[1]), cs.stats["shell_iterations"] - its0,
+                             cs.stats["jacobian_refreshes"]])
+                phases.add("diagnostics", time.perf_counter() - t1)
+                if n % every == 0 or n == nsteps:
+                    output(n, cs.t)
+                if ck_every and n % ck_every == 0:
+                    t1 = time.perf_counter()
+                    save_checkpoint(outdir, cs, arrival, meta_now(n), comm)
+                    phases.add("checkpoint", time.perf_counter() - t1)
+                if (n - step0) % report == 0 or n == nsteps:
+                    el = time.perf_counter() - t_loop
+                    log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
+                             rows[-1][1], rows[-1][2], el, el / (n - step0) * (nsteps - n))
+                if stop_after is not None and n - step0 >= stop_after:
+                    if writer:
+                        writer.close()
+                    return outdir
+                if n < nsteps and stop_asked(comm):
+                    save_checkpoint(outdir, cs, arrival, meta_now(n), comm)
+                    if writer:
+                        writer.close()
+                    raise Interrupted(f"stopped by a signal after step {n} (t={cs.t:.6g}); files closed, "
+                                      f"continue with: shellwave run --resume {outdir}")
+        except SolverError as e:
+            # cs holds the last good state (the failed step was restored): keep it resumable
+            save_checkpoint(outdir, cs, arrival, meta_now(n - 1), comm)
+            if writer:
+                writer.close()
+            raise SolverError(f"{e}; last good state (step {n - 1}) saved in {outdir}/checkpoint") from None
     loop_wall = time.perf_counter() - t_loop
     unit = _residual_plus_solve(cs, comm)
 

@@ -11,3 +11,7 @@ class InputError(ShellwaveError, ValueError):
 
 class SolverError(ShellwaveError, RuntimeError):
     """A solver stopped; the message carries PETSc's converged reason."""
+
+
+class Interrupted(ShellwaveError):
+    """SIGINT/SIGTERM stopped a run between steps; its files are closed and a checkpoint kept."""
