@@ -1,6 +1,6 @@
 """Coupled-loop cost: the starfish scene at >= 20k triangles, P2, one pole-to-pole crossing.
 
-    mpiexec -n 2 python benchmarks/coupled_starfish.py [--size 0.04] [--dt 0.04] [--out results/bench-starfish]
+    mpiexec -n 2 python benchmarks/coupled_starfish.py [--size 0.039] [--dt 0.04] [--out results/bench-starfish]
 
 Reports the wall time of the crossing, the per-step split (chemistry, shell residual,
 Jacobian, factorisation, solve, output) and, measured in the same run, the ratio of one
@@ -22,7 +22,7 @@ from shellwave.coupled_run import run_coupled
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("--size", type=float, default=0.04)
+    p.add_argument("--size", type=float, default=0.039)  # 20 004 triangles
     p.add_argument("--dt", type=float, default=0.04)
     p.add_argument("--out", default="results/bench-starfish")
     p.add_argument("--set", dest="overrides", action="append", default=[])
