@@ -25,7 +25,7 @@ of the chemistry cuts the step (state restored, two half steps, at most ``max_cu
 with a log line; beyond that the step fails with the solvers' reasons. With a viscous term,
 a failed shell solve is first retried as an overdamped relaxation at the frozen chemistry
 (``relax_steps`` pseudo-steps, viscosity raised where needed): a snap-through the single
-incremental step cannot follow (``KoiterShell._relax``; counted in stats "relaxations").
+incremental step cannot follow (``CoupledShell._relax``; counted in stats "relaxations").
 
 Rigid modes of a free shell are removed by the viscous increment η/(2Δt)‖u − uⁿ‖² (the
 overdamped dynamics of the paper): the activation is self-equilibrated, so the drag sums to
