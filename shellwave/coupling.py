@@ -238,14 +238,14 @@ class CoupledShell:
         self._refresh = True
         if sh.eta is not None and self.opt.relax_steps > 0:
             log.info("shell: newton failed (%s) at t=%.4g; trying overdamped relaxation", reason, self.t)
-            its = self._relax(u_start)
+            its, why = self._relax(u_start)
             if its >= 0:
                 return its
             attempts.append("relaxation")
-            reason = self._relax_failure
+            reason = why
         raise SolverError(f"shell SNES failed at t={self.t:.6g} ({', '.join(attempts)}): {reason}")
 
-    def _relax(self, u_start: np.ndarray) -> int:
+    def _relax(self, u_start: np.ndarray) -> tuple[int, str]:
         """Overdamped relaxation at the new (frozen) chemistry, for a snap-through that one
         incremental step at the scene's viscosity η cannot follow (its Hessian + η is indefinite:
         measured on the walking prism, Newton then creeps downhill for 100+ iterations).
@@ -253,7 +253,7 @@ class CoupledShell:
         Pseudo-steps, each anchored at the last state (viscous and friction terms), with η raised
         ×4 until a step converges and lowered ×4 after easy ones; done when a step converges at
         the scene's η. The shell's relaxation time is far below the wave's (MODEL.md §1.5), so the
-        chemistry waits. Returns the Newton iterations spent, or -1 (state put back)."""
+        chemistry waits. Returns (Newton iterations spent, "") or (-1, why) with the state put back."""
         from shellwave.timestepping import _reason_name
 
         sh = self.shell
@@ -261,23 +261,21 @@ class CoupledShell:
         wait, easy, fails = 1, 0, 0  # easy steps before η is lowered; doubled after each failure (no ping-pong)
         sh.u.x.array[:] = u_start
         sh.reuse_jacobian = False  # Newton: η changes the Jacobian
-        self._relax_failure = "did not settle"
+        why = f"not at rest after {self.opt.relax_steps} relaxation steps"
         try:
             for k in range(self.opt.relax_steps):
                 sh.eta.value = eta0 * m
                 u_n = sh.u.x.array.copy()
-                sh.u_prev.x.array[:] = u_n
-                its = sh.solve(raise_on_failure=False)
+                its = sh.viscous_step(raise_on_failure=False)
                 log.debug("relaxation step %d: viscosity ×%g, %d iterations", k, m, its)
                 if its < 0:
                     sh.u.x.array[:] = u_n
                     fails += 1
                     # (measured on the ascidian: relaxations that succeed fail ≤ 5 pseudo-steps)
                     if m >= 4.0**7 or fails >= 8:
-                        why = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
-                        self._relax_failure = (f"relaxation gave up after {why} ("
-                                               + _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
-                                               + ")")
+                        limit = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
+                        why = (f"relaxation gave up after {limit} ("
+                               + _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason()) + ")")
                         break
                     m *= 4.0
                     wait, easy = min(2 * wait, 16), 0
@@ -288,17 +286,15 @@ class CoupledShell:
                     self.stats["relaxation_steps"] += k + 1
                     log.info("shell: relaxed at t=%.4g in %d overdamped pseudo-steps (%d Newton iterations)",
                              self.t, k + 1, total)
-                    return total
+                    return total, ""
                 easy = easy + 1 if its <= 6 else 0
                 if easy >= wait:
                     m, easy = max(1.0, m / 4.0), 0
-            else:
-                self._relax_failure = f"not at rest after {self.opt.relax_steps} relaxation steps"
         finally:
             sh.eta.value = eta0
             sh.reuse_jacobian = True
         sh.u.x.array[:] = u_start
-        return -1
+        return -1, why
 
     # -- coupled step ---------------------------------------------------------------------
     @property

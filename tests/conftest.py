@@ -38,12 +38,19 @@ def shared_tmp(tmp_path_factory, comm):
     return Path(comm.bcast(str(p) if p else None, root=0))
 
 
-def run_cli(*args, cwd=None, np=1, timeout=600):
-    """Run the shellwave command line in a subprocess (serial tests only)."""
+def cli_command(*args, np=1) -> tuple[list[str], dict]:
+    """The shellwave command line (under mpiexec for np > 1) and an environment without the
+    parent's MPI variables, for a subprocess."""
     exe = [str(ROOT / ".venv" / "bin" / "shellwave")] if (ROOT / ".venv" / "bin" / "shellwave").exists() \
         else [sys.executable, "-m", "shellwave.cli"]
     cmd = exe + list(args)
     if np > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(np)] + cmd
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "MPI", "HYDRA", "OMPI"))}
+    return cmd, env
+
+
+def run_cli(*args, cwd=None, np=1, timeout=600):
+    """Run the shellwave command line in a subprocess (serial tests only)."""
+    cmd, env = cli_command(*args, np=np)
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)

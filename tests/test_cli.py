@@ -124,25 +124,19 @@ def test_coupled_scene_one_and_two_ranks_agree(tmp_path):
     assert np.max(np.abs(res[1][1] - res[2][1])) < 1e-9
 
 
-def test_signal_stops_between_steps_and_resumes(tmp_path, np_=2):
+def test_signal_stops_between_steps_and_resumes(tmp_path):
     """SIGTERM (a batch time limit) mid-run on 2 ranks (mpiexec forwards it; the ranks agree on
     the step to stop at): exit 130 with a one-line message, the XDMF/HDF5 output closed and
     readable, a checkpoint; --resume then finishes the run."""
-    import os
     import signal
     import subprocess
-    import sys
-    from pathlib import Path
 
-    from conftest import ROOT
+    from conftest import cli_command
 
     out = tmp_path / "run"
-    cmd = [str(ROOT / ".venv" / "bin" / "shellwave"), "run", "starfish", "--set", "mesh.size=0.3",
-           "--set", "time.crossings=0", "--set", "time.t_end=2.0", "--set", "time.dt=0.05",
-           "--set", "output.every=2", "--out", str(out)]
-    if np_ > 1:
-        cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(np_)] + cmd
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "MPI", "HYDRA", "OMPI"))}
+    cmd, env = cli_command("run", "starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0",
+                           "--set", "time.t_end=2.0", "--set", "time.dt=0.05", "--set", "output.every=2",
+                           "--out", str(out), np=2)
     env["PYTHONUNBUFFERED"] = "1"
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     for line in p.stdout:
@@ -157,6 +151,6 @@ def test_signal_stops_between_steps_and_resumes(tmp_path, np_=2):
     assert 4 <= meta["step"] < 40
     with h5py.File(out / "fields.h5", "r") as f:
         assert len(f["Function"]["c"]) >= 2
-    r = run_cli("run", "--resume", str(out), np=np_)
+    r = run_cli("run", "--resume", str(out), np=2)
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "summary.json").read_text())["steps"] == 40
