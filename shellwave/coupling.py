@@ -190,10 +190,14 @@ class CoupledShell:
         self.stats["max_shell_iterations"] = max(self.stats["max_shell_iterations"], its)
         # refresh when a solve took more iterations than a refresh costs in iterations
         # (measured: ~6 at 1.4k triangles, ~30 at 19k on 2 ranks), at least refresh_its
-        if jac + fact > 0:
-            self._refresh_cost = jac + fact
+        # (wall times differ between ranks: the slowest rank's, so every rank decides alike;
+        # a rank-local decision deadlocked 2-rank runs, one rank assembling while the other solved)
+        comm = self.mesh.comm
+        refresh_t, iter_t = comm.allreduce(jac + fact, op=MPI.MAX), comm.allreduce(res + solve, op=MPI.MAX)
+        if refresh_t > 0:
+            self._refresh_cost = refresh_t
         if its > 0:
-            per_it = (res + solve) / its
+            per_it = iter_t / its
             self._iter_cost = per_it if self._iter_cost is None else 0.5 * (self._iter_cost + per_it)
         limit = self.opt.refresh_its
         if self._refresh_cost and self._iter_cost:
