@@ -448,14 +448,12 @@ class KoiterShell:
         self._jacobian_stale = True
 
     def _jacobian(self, snes, x, J, P):
+        if J.getType() == "mffd":  # -snes_mf_operator: the FD operator's base point moves every iteration
+            J.assemble()
         if self.reuse_jacobian and not self._jacobian_stale:
             return  # unchanged matrix state: the PC keeps its factorisation (a chord step)
         self._jacobian_stale = False
         t0 = time.perf_counter()
-        if J.getType() == "mffd":  # -snes_mf_operator: only the base point of the FD operator moves
-            J.assemble()
-            if self.counts["jacobian"] > 0 and snes.getLagPreconditioner() != 1:
-                return
         self._jacobian_impl(x)
         self.timings["jacobian"] += time.perf_counter() - t0
         self.counts["jacobian"] += 1
