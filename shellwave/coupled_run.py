@@ -402,7 +402,8 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
         "outputs": {"fields": fields_name if writer else None, "arrival": "arrival.xdmf"},
     }
     # an interrupted run never wrote its summary: a resumed one writes it unless it exists
-    name = "summary.json" if not (outdir / "summary.json").exists() else f"summary-resume-{step0:06d}.json"
+    # (a fresh run, also one with overwrite, writes summary.json)
+    name = "summary.json" if meta is None or not (outdir / "summary.json").exists() else f"summary-resume-{step0:06d}.json"
     write_json(comm, outdir / name, summary)
     log.info("wrote %s in %.1fs (loop %.1fs, %.3gs/step)", outdir, time.perf_counter() - wall0, loop_wall,
              loop_wall / steps_run)
