@@ -69,7 +69,7 @@ for shape in shapes:
 # %%
 if comm.rank == 0:
     table = walking_figure(runs, outdir / "trajectories.png", R=R)
-    write_csv(comm, outdir / "walking.csv", WALKING_TABLE, table)
+    write_csv(MPI.COMM_SELF, outdir / "walking.csv", WALKING_TABLE, table)  # (only rank 0 is here)
     for row in table:
         print("{} {:<11} T = {:.4g}  pulses {} ({} forward)  mean step {:.3g} R  distance {:.3g} R  "
               "max pen {:.2g} h  N/W {:.4f}..{:.4f}  loop {:.0f}s".format(*row))

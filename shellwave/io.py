@@ -93,10 +93,13 @@ class FieldWriter:
 
 
 def write_json(comm: MPI.Comm, path: Path, data: dict) -> None:
+    """Rank 0 writes; collective, so the file exists on return on every rank (measured: a
+    second rank reading summary.json right after a run found none)."""
     if comm.rank == 0:
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
         os.replace(tmp, path)
+    comm.barrier()
 
 
 def write_csv(comm: MPI.Comm, path: Path, header: list[str], rows: list[list[float]]) -> None:
@@ -105,6 +108,7 @@ def write_csv(comm: MPI.Comm, path: Path, header: list[str], rows: list[list[flo
             w = csv.writer(fh)
             w.writerow(header)
             w.writerows(rows)
+    comm.barrier()
 
 
 def _jsonable(o):
