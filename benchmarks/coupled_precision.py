@@ -1,14 +1,16 @@
 """Work–precision of the coupled loop: shell tolerance and time step against error and time.
 
-    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5]
+    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5] [--only-adaptive]
 
 The starfish scene; the reference is the run with the smallest dt and the tightest shell
 tolerance. Error measures: max |Δ r_H|/R over the kymograph (common output times), |Δ max c|
-at the end, |Δ volume error|. Splitting (lie vs strang) is part of the sweep.
+at the end, |Δ volume error|. Splitting (lie vs strang) and the adaptive step (time.adaptive,
+largest substep 0.16, tolerances 1e-2 … 1e-4) are part of the sweep.
 """
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -31,19 +33,27 @@ def main():
     p.add_argument("--size", type=float, default=0.15)
     p.add_argument("--crossings", type=float, default=0.5)
     p.add_argument("--out", default="results/bench-coupled-precision")
+    p.add_argument("--only-adaptive", dest="only", action="store_true", help="the reference and the adaptive runs")
     a = p.parse_args()
     comm = MPI.COMM_WORLD
     base = Path(a.out)
     T = 0.16  # output interval (a multiple of every dt below)
-    runs = [("strang", 0.01, 1e-8), ("strang", 0.04, 1e-8), ("strang", 0.04, 1e-5), ("strang", 0.04, 1e-3),
-            ("strang", 0.04, 1e-2), ("strang", 0.02, 1e-3), ("strang", 0.08, 1e-3), ("lie", 0.04, 1e-3),
-            ("lie", 0.02, 1e-3)]
+    t_end = T * round(a.crossings * math.pi / T)  # pole to pole is π R/γ (R = γ = 1); all runs end together
+    # (splitting, dt, shell_rtol, adaptive tolerance or None); adaptive runs: dt is the largest substep
+    runs = [("strang", 0.01, 1e-8, None), ("strang", 0.04, 1e-8, None), ("strang", 0.04, 1e-5, None),
+            ("strang", 0.04, 1e-3, None), ("strang", 0.04, 1e-2, None), ("strang", 0.02, 1e-3, None),
+            ("strang", 0.08, 1e-3, None), ("lie", 0.04, 1e-3, None), ("lie", 0.02, 1e-3, None),
+            ("strang", 0.16, 1e-3, 1e-2), ("strang", 0.16, 1e-3, 1e-3), ("strang", 0.16, 1e-3, 1e-4)]
+    if a.only:
+        runs = [runs[0]] + [r for r in runs[1:] if r[3] is not None]
     res = []
-    for split, dt, tol in runs:
-        name = f"{split}-dt{dt}-tol{tol:g}"
-        sc = scenes.load("starfish", [f"mesh.size={a.size}", f"time.dt={dt}", f"time.crossings={a.crossings}",
+    for split, dt, tol, atol in runs:
+        name = f"{split}-dt{dt}-tol{tol:g}" + (f"-adaptive{atol:g}" if atol else "")
+        extra = ["time.adaptive=true", f"time.tol={atol}"] if atol else []
+        sc = scenes.load("starfish", [f"mesh.size={a.size}", f"time.dt={dt}", "time.crossings=0",
+                                      f"time.t_end={t_end}",
                                       f"output.every={round(T / dt)}", f"coupling.shell_rtol={tol}",
-                                      f"coupling.splitting={split}"])
+                                      f"coupling.splitting={split}", *extra])
         out = run_coupled(sc, base / name, overwrite=True, comm=comm)
         s, k = load(out)
         res.append((name, split, dt, tol, s, k))
@@ -56,7 +66,8 @@ def main():
         rows.append({"run": name, "splitting": split, "dt": dt, "shell_rtol": tol, "loop_s": s["wall_time"]["loop"],
                      "per_step_s": s["wall_time"]["per_step"], "ratio": s["wall_time"]["step_over_residual_plus_solve"],
                      "shell_its_per_solve": s["shell"]["mean_iterations_per_solve"],
-                     "jacobian_refreshes": s["shell"]["jacobian_refreshes"], "kymograph_err": err_k, "max_c_err": err_c})
+                     "jacobian_refreshes": s["shell"]["jacobian_refreshes"], "kymograph_err": err_k, "max_c_err": err_c,
+                     "substeps": s["shell"].get("substeps", s["steps"]), "rejected": s["shell"].get("rejected_substeps", 0)})
     if comm.rank == 0:
         for r in rows:
             print(json.dumps(r))

@@ -85,7 +85,8 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
     return CoupledShell(surface.mesh, build_model(scene), mat, A_C=sh.A_C, A_I=sh.A_I, dt=scene.time.dt, length=ell,
                         options=CouplingOptions(mode=cp.mode, splitting=cp.splitting, refresh_its=cp.refresh_its,
                                                 max_cuts=cp.max_cuts, shell_rtol=cp.shell_rtol,
-                                                relax_steps=cp.relax_steps),
+                                                relax_steps=cp.relax_steps,
+                                                adaptive_tol=scene.time.tol if scene.time.adaptive else None),
                         shell_options=opts, bcs=bcs,
                         chem_kwargs=dict(degree=ch.degree, scheme=ch.scheme or None, petsc_options=chem_petsc))
 
@@ -153,12 +154,17 @@ def save_checkpoint(outdir: Path, cs: CoupledShell, arrival: ArrivalTimes, meta:
         arrays["u_prev"] = snap["u_prev"]
     for k, v in snap["chem"]["history"].items():
         arrays[f"hist_{k}"] = np.asarray(v)
+    steps = {"dt_old": snap["dt_old"], "h_chem": snap["h_chem"]}
+    if cs.controller is not None:  # the adaptive step's history, so a resumed run takes the same substeps
+        ctl = cs.controller.state()
+        arrays.update({f"ctl_{i}": a for i, a in enumerate(ctl["states"])})
+        steps.update({"level": cs.level, "ctl_times": ctl["times"]})
     tmp = ck / f"rank{comm.rank}.tmp.npz"
     np.savez(tmp, node_hash=np.array(_node_hash(cs)), **arrays)
     os.replace(tmp, ck / f"rank{comm.rank}.npz")
     comm.barrier()
     write_json(comm, ck / "meta.json", {**meta, "t": snap["chem"]["t"], "ranks": comm.size,
-                                        "stats": cs.stats})
+                                        "stats": cs.stats, "steps_state": steps})
 
 
 def load_checkpoint(resume: Path, comm) -> tuple[dict, dict]:
@@ -180,9 +186,15 @@ def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data
     hist = {k[5:]: data[k] for k in data if k.startswith("hist_")}
     snap = {"chem": {"c": data["c"], "second": data["second"], "t": meta["t"], "history": hist},
             "u": data["u"], "u_old": data["u_old"], "c_old": data.get("c_old")}
+    st = meta.get("steps_state", {})
+    snap.update({"dt_old": st.get("dt_old"), "h_chem": st.get("h_chem")})
     if "u_prev" in data:
         snap["u_prev"] = data["u_prev"]
     cs.restore(snap)
+    if cs.controller is not None and "ctl_times" in st:
+        times = st["ctl_times"]
+        cs.controller.set_state({"times": times, "states": [data[f"ctl_{i}"] for i in range(len(times))]})
+        cs.level = int(st["level"])
     arrival.crossing[:], arrival.peak[:], arrival.peak_value[:] = data["arr_crossing"], data["arr_peak"], data["arr_peak_value"]
     arrival._t, arrival._c = list(data["arr_t"]), list(data["arr_c"])
     for k, v in meta["stats"].items():
@@ -337,8 +349,9 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
                     phases.add("checkpoint", time.perf_counter() - t1)
                 if (n - step0) % report == 0 or n == nsteps:
                     el = time.perf_counter() - t_loop
-                    log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
-                             rows[-1][1], rows[-1][2], el, el / (n - step0) * (nsteps - n))
+                    sub = "" if cs.controller is None else f"  substeps {cs.stats['substeps']} (next dt {dt / 2**cs.level:.3g})"
+                    log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d%s  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
+                             rows[-1][1], rows[-1][2], sub, el, el / (n - step0) * (nsteps - n))
                 if stop_after is not None and n - step0 >= stop_after:
                     if writer:
                         writer.close()

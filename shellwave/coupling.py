@@ -27,6 +27,9 @@ a failed shell solve is first retried as an overdamped relaxation at the frozen 
 (``relax_steps`` pseudo-steps, viscosity raised where needed): a snap-through the single
 incremental step cannot follow (``CoupledShell._relax``; counted in stats "relaxations").
 
+With ``adaptive_tol`` (scene: time.adaptive, time.tol) a step is taken as error-controlled
+substeps Δt/2^k (``CoupledShell._adaptive_step``, estimator timestepping.StepController).
+
 Rigid modes of a free shell are removed by the viscous increment η/(2Δt)‖u − uⁿ‖² (the
 overdamped dynamics of the paper): the activation is self-equilibrated, so the drag sums to
 zero and no rigid drift is produced; its relaxation time η/(Yh/ℓ²) is kept far below τ_w.
@@ -35,6 +38,7 @@ zero and no rigid drift is produced; its relaxation time η/(Yh/ℓ²) is kept f
 from __future__ import annotations
 
 import logging
+import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -72,6 +76,7 @@ class CouplingOptions:
     # always measured afresh, so these errors do not accumulate over steps.
     shell_rtol: float = 1e-3   # measured: kymograph change 4e-4 vs 1e-8 (dt error 1.6e-2), 38 % faster
     shell_atol: float = 1e-12
+    adaptive_tol: float | None = None  # if set: substeps <= dt chosen by the chemistry's local error
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -121,12 +126,19 @@ class CoupledShell:
         self.u_old = self.shell.u.x.array.copy()   # uⁿ⁻¹ for the predictor
         self._dt_old: float | None = None           # the step that led from u_old to u
         self.c_old = None                          # cⁿ⁻¹ for the FHN midpoint extrapolation
+        self._h_chem = None                        # the step from cⁿ⁻¹ to cⁿ
         self.times = StepTimes()
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
                       "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0}
         self._refresh = True
         self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
         self._iter_cost = None      # seconds of one chord iteration (residual + solve)
+        self.controller = None
+        self.level = 0              # adaptive mode: the next substep is dt/2^level
+        if self.opt.adaptive_tol is not None:
+            from shellwave.timestepping import StepController
+            self.controller = StepController(self.chem.scheme, self.opt.adaptive_tol, mesh.comm)
+            self.stats.update({"substeps": 0, "rejected_substeps": 0, "min_substep": dt})
 
     # -- state ----------------------------------------------------------------------------
     @property
@@ -135,7 +147,8 @@ class CoupledShell:
 
     def snapshot(self) -> dict:
         s = {"chem": self.chem.snapshot(), "u": self.shell.u.x.array.copy(), "u_old": self.u_old.copy(),
-             "c_old": None if self.c_old is None else self.c_old.copy(), "dt_old": self._dt_old}
+             "c_old": None if self.c_old is None else self.c_old.copy(), "dt_old": self._dt_old,
+             "h_chem": self._h_chem}
         if self.shell.u_prev is not None:
             s["u_prev"] = self.shell.u_prev.x.array.copy()
         return s
@@ -146,6 +159,7 @@ class CoupledShell:
         self.u_old[:] = s["u_old"]
         self.c_old = None if s["c_old"] is None else s["c_old"].copy()
         self._dt_old = s.get("dt_old")
+        self._h_chem = s.get("h_chem")
         if self.shell.u_prev is not None and "u_prev" in s:
             self.shell.u_prev.x.array[:] = s["u_prev"]
         self._geometry_changed()
@@ -309,7 +323,10 @@ class CoupledShell:
         c = self.chem.c.x.array
         if self.model.name == "telegraph":
             return c + 0.5 * dt * self.chem.second.x.array
-        return c.copy() if self.c_old is None else 1.5 * c - 0.5 * self.c_old
+        if self.c_old is None:
+            return c.copy()
+        r = 1.0 if self._h_chem is None else dt / self._h_chem  # variable steps: slope over the last step
+        return c + 0.5 * r * (c - self.c_old)
 
     def start(self, steps: int = 4) -> None:
         """Equilibrium for the initial concentration (continuation in its amplitude).
@@ -418,19 +435,80 @@ class CoupledShell:
         t0 = time.perf_counter()
         self.chem.step()
         self.times.t["chemistry"] += time.perf_counter() - t0
-        self.c_old = c_n
+        self.c_old, self._h_chem = c_n, dt
         if not self._midpoint:  # lie / insensitive: the geometry follows c^{n+1}
             self.equilibrate(self.chem.c.x.array, dt=dt)
             self._geometry_changed()
 
     def step(self) -> None:
-        """Advance by Δt, cutting the step on failure (state restored, two half steps)."""
+        """Advance by Δt, cutting the step on failure (state restored, two half steps); in
+        adaptive mode by error-controlled substeps that end on tⁿ + Δt."""
         try:
-            self._step(self.dt, 0)
+            if self.controller is not None:
+                self._adaptive_step()
+            else:
+                self._step(self.dt, 0)
         finally:
             if self.chem.scheme != "leapfrog":
                 self.chem.set_dt(self.dt)
         self.stats["steps"] += 1
+
+    def _chem_owned(self) -> np.ndarray:
+        n = self.chem.V.dofmap.index_map.size_local * self.chem.V.dofmap.index_map_bs
+        return np.concatenate([self.chem.c.x.array[:n], self.chem.second.x.array[:n]])
+
+    def _adaptive_step(self) -> None:
+        """Substeps h = Δt/2^k (k ≤ max_cuts, so they tile [tⁿ, tⁿ + Δt] and the chemistry
+        and shell operators take few distinct shifts): a substep whose estimated error
+        exceeds twice the tolerance is redone at least one level finer, a failed one
+        (shell or chemistry) too; after an accepted substep the level follows the error
+        (coarser by at most one level, where the substep grid allows it). The shell sees
+        each substep as a step with the scene's viscosity η/Δt taken as η/h: the viscous
+        increment is a per-step regularisation (the quasi-static limit is η → 0), so an
+        adaptive run tends to the fixed-step run of its substeps (measured: with η/Δt scaled
+        to a fixed η instead, 16 substeps of 0.01 and 16 steps of 0.01 differed by 9e-3 in
+        the pole's curvature radius at t = 0.16)."""
+        ctl, dt, kmax = self.controller, self.dt, self.opt.max_cuts
+        if not ctl.times:  # no history to estimate from: start at the finest level and grow
+            ctl.push(self.t, self._chem_owned())
+            self.level = kmax
+        done = 0  # substeps of the finest size dt/2^kmax completed in this step
+        total = 2**kmax
+        while done < total:
+            k = self.level if len(ctl.times) >= 3 else kmax
+            while done % 2**(kmax - k):  # a substep starts on its own grid
+                k += 1
+            h = dt / 2**k
+            snap = self.snapshot()
+            self.chem.set_dt(h)
+            try:
+                self._raw_step(h)
+            except SolverError as e:
+                self.restore(snap)
+                if k >= kmax:
+                    raise SolverError(f"step at t={snap['chem']['t']:.6g} failed at the smallest substep "
+                                      f"(dt={h:.3g} = dt/2^{kmax}): {e}") from None
+                self.stats["step_cuts"] += 1
+                log.info("step cut: t=%.6g dt=%.3g -> %.3g (%s)", snap["chem"]["t"], h, h / 2, e)
+                self.level = k + 1
+                continue
+            y = self._chem_owned()
+            err = ctl.error(self.t, y)
+            fac = ctl.factor(err)
+            if err is not None and err > 2.0 and k < kmax:
+                self.restore(snap)
+                self.stats["rejected_substeps"] += 1
+                self.level = min(kmax, max(k + 1, k + math.ceil(-math.log2(fac))))
+                log.info("substep rejected: t=%.6g dt=%.3g, error %.3g x tol -> dt %.3g", snap["chem"]["t"], h, err,
+                         dt / 2**self.level)
+                continue
+            ctl.push(self.t, y)
+            done += 2**(kmax - k)
+            self.stats["substeps"] += 1
+            self.stats["min_substep"] = min(self.stats["min_substep"], h)
+            # the level whose step is the largest power-of-two fraction of dt not above h·fac
+            want = 0 if fac >= 2**k else math.ceil(math.log2(dt / (h * fac)) - 1e-12)
+            self.level = min(kmax, max(want, k - 1))
 
     def _step(self, dt: float, level: int) -> None:
         snap = self.snapshot()

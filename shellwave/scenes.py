@@ -82,6 +82,9 @@ def _check(section: str, f, value):
     return value
 
 
+#: chemistry schemes with an error-controlled variable step (the controller's order-2 estimate)
+ADAPTIVE_SCHEMES = ("cn", "bdf2")
+
 GEOMETRY_KEYS = ("R", "L", "a", "b", "c", "length", "rounding", "angle", "hole", "quarter", "Ri", "Ro")
 
 
@@ -198,6 +201,10 @@ class TimeSection(Section):
     t_end: float = _spec(1.0, lo=0.0, lo_open=True)
     crossings: float = _spec(0.0, lo=0.0, doc="if > 0: t_end = crossings × (largest distance from the origin)/γ")
     checkpoint_every: int = _spec(0, lo=0)
+    adaptive: bool = _spec(False, doc="coupled scenes, chemistry.scheme cn or bdf2: substeps <= dt chosen by the "
+                                      "chemistry's local error (timestepping.StepController)")
+    tol: float = _spec(1e-4, lo=0.0, lo_open=True, hi=0.1, doc="local error tolerance of the adaptive step (absolute "
+                                                                "and relative)")
 
     def validate(self) -> None:
         if self.crossings == 0.0 and self.dt > self.t_end:
@@ -280,6 +287,14 @@ def from_dict(data: dict) -> Scene:
     if not isinstance(name, str) or not name:
         raise InputError("name: expected a non-empty string")
     shell = ShellSection.from_dict(data["shell"]) if has_shell else None
+    tsec = TimeSection.from_dict(data.get("time", {}))
+    if tsec.adaptive:
+        if not has_shell:
+            raise InputError("time.adaptive: adaptive steps are for coupled scenes (with a [shell] section)")
+        scheme = chem.scheme or ("cn" if chem.model == "telegraph" else "imex")
+        if scheme not in ADAPTIVE_SCHEMES:
+            raise InputError(f"time.adaptive: needs chemistry.scheme one of {', '.join(ADAPTIVE_SCHEMES)} "
+                             f"(the scene's is '{scheme}', which takes fixed steps)")
     if "ground" in data:
         if shell.pins == "auto":
             raise InputError("shell.pins: 'auto' pins the shell in place; a shell on the ground needs pins = 'none'")
@@ -287,7 +302,7 @@ def from_dict(data: dict) -> Scene:
             raise InputError("shell.viscosity: a shell on the ground needs viscosity > 0 (overdamped settling)")
     return Scene(name=name, description=str(data.get("description", "")),
                  mesh=MeshSection.from_dict(data.get("mesh", {})), chemistry=chem,
-                 time=TimeSection.from_dict(data.get("time", {})), output=out,
+                 time=tsec, output=out,
                  petsc={str(k): v for k, v in petsc.items()},
                  shell=shell,
                  coupling=CouplingSection.from_dict(data.get("coupling", {})) if has_shell else None,

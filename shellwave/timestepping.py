@@ -387,3 +387,64 @@ class Leapfrog:
         self.c.copy(out)
         out.axpy(-1.0, self.c_prev)
         out.scale(1.0 / self.dt)
+
+
+class StepController:
+    """Error-controlled step size for a second-order integrator (CN, BDF2), from its own
+    accepted states: the local error of the step tₙ → tₙ₊₁ is estimated as C h³ y''' with
+    y''' taken from the cubic through yₙ₋₂ … yₙ₊₁ (variable steps: divided differences),
+    C = 1/12 (CN) or 2/9 (BDF2). In the weighted RMS norm of PETSc TSAdapt (atol = rtol =
+    ``tol``) an error ``err`` > 1 is too large; the next step is h·clip(0.9 err^(-1/3), 0.2, 2).
+
+    The estimator keeps its history in plain arrays (``state``/``set_state``), so a
+    checkpointed run resumes with the same steps as an uninterrupted one.
+    """
+
+    CONSTANTS = {"cn": 1.0 / 12.0, "bdf2": 2.0 / 9.0}
+
+    def __init__(self, scheme: str, tol: float, comm):
+        if scheme not in self.CONSTANTS:
+            raise ValueError(f"StepController: scheme '{scheme}' has no error constant")
+        self.C, self.tol, self.comm = self.CONSTANTS[scheme], tol, comm
+        self.times: list[float] = []
+        self.states: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        """Forget the history (e.g. after a discontinuity)."""
+        self.times, self.states = [], []
+
+    def push(self, t: float, y: np.ndarray) -> None:
+        """An accepted state (owned entries only)."""
+        self.times = (self.times + [float(t)])[-3:]
+        self.states = (self.states + [np.array(y, copy=True)])[-3:]
+
+    def error(self, t: float, y: np.ndarray) -> float | None:
+        """Weighted local error of the step from the last pushed state to (t, y); None while
+        fewer than three states are known."""
+        if len(self.times) < 3:
+            return None
+        ts = [*self.times, float(t)]
+        # third divided difference: y''' ≈ 6 f[t0, t1, t2, t3]
+        d = [*self.states, y]
+        for k in range(1, 4):
+            d = [(d[i + 1] - d[i]) / (ts[i + k] - ts[i]) for i in range(len(d) - 1)]
+        h = ts[3] - ts[2]
+        est = self.C * h**3 * 6.0 * d[0]
+        w = est / (self.tol * (1.0 + np.abs(y)))
+        n = self.comm.allreduce(w.size)
+        return math.sqrt(self.comm.allreduce(float(w @ w)) / max(n, 1))
+
+    def factor(self, err: float | None) -> float:
+        """Step-size factor for the next step."""
+        if err is None:
+            return 1.0
+        if err == 0.0:
+            return 2.0
+        return min(2.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+
+    def state(self) -> dict:
+        return {"times": list(self.times), "states": [s.copy() for s in self.states]}
+
+    def set_state(self, s: dict) -> None:
+        self.times = [float(t) for t in s["times"]]
+        self.states = [np.array(a, copy=True) for a in s["states"]]

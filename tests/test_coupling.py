@@ -126,3 +126,49 @@ def test_invalid_coupled_scenes():
         scenes.load("starfish", ["time.crossings=-1"])
     with pytest.raises(InputError, match="output.fields"):
         scenes.load("telegraph-sphere", ["output.fields=['u']"])
+
+
+def _adaptive(dt, extra=()):
+    """TINY with a tight shell tolerance, so that runs differ by their time steps only."""
+    return scenes.load("starfish", TINY + [f"time.dt={dt}", f"output.every={max(1, round(0.3 / dt))}",
+                                           "coupling.shell_rtol=1e-8", "coupling.max_cuts=5", *extra])
+
+
+def test_adaptive_step_controls_the_error(starfish_run, comm):
+    """time.adaptive: the 0.3 time units as one step split into substeps 0.3/2^k by the
+    chemistry's error estimate, against fixed steps of 0.3/32 (reference). Measured (max c at
+    t = 0.3): tol 1e-2: 12 substeps, error 4.5e-3; tol 1e-3: 23 substeps, 2.9e-4; tol 1e-4:
+    all 32 substeps at 0.3/32, equal to the reference to 4e-14; fixed 0.3/8: 4.0e-3."""
+    _, _, base = starfish_run
+    ref = _summary(run_coupled(_adaptive(0.3 / 32), base / "ad-ref", comm=comm))
+    fixed = _summary(run_coupled(_adaptive(0.3 / 8), base / "ad-fixed8", comm=comm))
+    runs = {tol: _summary(run_coupled(_adaptive(0.3, ["time.adaptive=true", f"time.tol={tol}"]), base / f"ad-{tol}",
+                                      comm=comm)) for tol in (1e-2, 1e-3)}
+
+    def err(s):
+        return abs(s["diagnostics"]["max_c_final"] - ref["diagnostics"]["max_c_final"])
+
+    n = {tol: s["shell"]["substeps"] for tol, s in runs.items()}
+    assert all(s["steps"] == 1 and s["shell"]["step_cuts"] == 0 for s in runs.values())
+    assert 8 < n[1e-2] < n[1e-3] < 32, n                     # tighter tolerance, more (but fewer than ref) steps
+    assert err(runs[1e-3]) < err(runs[1e-2]) / 5, (err(runs[1e-3]), err(runs[1e-2]))
+    assert err(runs[1e-3]) < err(fixed) / 5, (err(runs[1e-3]), err(fixed))
+    assert runs[1e-3]["shell"]["min_substep"] == pytest.approx(0.3 / 32)  # started at the finest level
+
+
+def test_adaptive_resume_equals_uninterrupted(starfish_run, comm):
+    """The controller's history and level go into the checkpoint: a resumed adaptive run takes
+    the same substeps as an uninterrupted one (shell_rtol 1e-10 as in the resume test above:
+    the resumed run refreshes the shell Jacobian; at 1e-8 the states differed by 3e-11)."""
+    _, _, base = starfish_run
+    extra = ["time.adaptive=true", "time.tol=1e-3", "time.checkpoint_every=1", "output.every=1",
+             "coupling.shell_rtol=1e-10"]
+    full = run_coupled(_adaptive(0.1, extra), base / "ad-full", comm=comm)
+    part = run_coupled(_adaptive(0.1, extra), base / "ad-part", comm=comm, stop_after=1)
+    run_coupled(None, comm=comm, resume=part)
+    a, b = _summary(full), _summary(part)
+    assert b["resumed_from_step"] == 1 and a["shell"]["substeps"] == b["shell"]["substeps"] > 3
+    ra = np.loadtxt(full / "shape.csv", delimiter=",", skiprows=1)
+    rb = np.loadtxt(part / "shape.csv", delimiter=",", skiprows=1)
+    assert ra.shape == rb.shape
+    assert np.max(np.abs(ra - rb)) < 1e-11, np.max(np.abs(ra - rb))

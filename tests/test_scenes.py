@@ -95,3 +95,16 @@ def test_walking_scenes_have_both_modes():
         assert scenes.from_dict(a.as_dict()).as_dict() == a.as_dict()
     with pytest.raises(InputError, match="output.fields: 'p' .* needs a \\[ground\\]"):
         scenes.load("starfish", ["output.fields=['c', 'p']"])
+
+
+@pytest.mark.parametrize("scene, overrides, match", [
+    ("telegraph-sphere", ["time.adaptive=true"], r"time.adaptive: adaptive steps are for coupled scenes"),
+    ("walking-sphere", ["time.adaptive=true"], r"time.adaptive: needs chemistry.scheme one of cn, bdf2 \(the scene's is 'imex'"),
+    ("starfish", ["time.adaptive=1"], r"time.adaptive: expected true/false"),
+    ("starfish", ["time.tol=0"], r"time.tol: 0.0 out of range; must be > 0.0 and <= 0.1"),
+])
+def test_adaptive_needs_a_coupled_ts_scene(scene, overrides, match):
+    with pytest.raises(InputError, match=match) as e:
+        scenes.load(scene, overrides)
+    assert "\n" not in str(e.value)
+    assert scenes.load("starfish", ["time.adaptive=true", "chemistry.scheme=bdf2"]).time.adaptive
