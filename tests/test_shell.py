@@ -155,3 +155,23 @@ def test_hinge_angle_is_the_fold_angle_of_sharp_edges(kind, exact):
     theta = hinge_angle(kinematics(mesh), ufl.FacetNormal(mesh))
     total = mesh.comm.allreduce(fem.assemble_scalar(fem.form(theta * ufl.dS)), op=MPI.SUM)
     assert abs(abs(total) - exact) < 1e-10 * exact
+
+
+def test_matrix_free_operator_with_a_kept_lu():
+    """-snes_mf_operator with GMRES and the LU of a stale Jacobian (the chord mode of the
+    coupled driver): the finite-difference operator follows the iterate, so Newton–Krylov
+    reaches the same equilibrium as plain Newton (the branch used to raise AttributeError)."""
+    from shellwave.verify.shells import sphere_shell
+    ref = sphere_shell(0.4)
+    ref.A_C.value = 0.2
+    ref.solve()
+    sh = sphere_shell(0.4, petsc_options={"snes_mf_operator": None, "ksp_type": "gmres", "ksp_rtol": 1e-10,
+                                          "snes_rtol": 1e-10, "snes_max_it": 40})
+    sh.A_C.value = 0.1
+    sh.solve()                      # Jacobian assembled at the A_C = 0.1 state ...
+    sh.reuse_jacobian = True
+    sh.A_C.value = 0.2
+    n_jac = sh.counts["jacobian"]
+    its = sh.solve()                # ... and kept as the preconditioner for A_C = 0.2
+    assert sh.counts["jacobian"] == n_jac and its > 0
+    assert np.max(np.abs(sh.u.x.array - ref.u.x.array)) < 1e-8
