@@ -361,6 +361,8 @@ class CoupledShell:
             self.shell.reuse_jacobian = True
             if mu_f is not None:
                 self.shell.ground.friction.value = mu_f
+        if rho_g is None and self.shell.bcs and self.shell.eta is not None:
+            self._static_start()
         if rho_g is not None:
             if stopped is not None:
                 log.info("%s; going on with overdamped loading from s=%.4g", stopped, reached[0])
@@ -372,6 +374,30 @@ class CoupledShell:
         self._refresh = True
         self.u_old[:] = self.shell.u.x.array
         self._geometry_changed()
+
+    def _static_start(self) -> None:
+        """A pinned shell starts in equilibrium with c⁰: the continuation's solves carry the
+        viscous term η/2‖u − u_prev‖² anchored at the undeformed shell, which holds soft (bending)
+        modes back, so the start depended on η and on whether an output solve followed
+        (measured: the pole's r_H at t = 0 was 7.49 after Strang's output solve, 4.89 without,
+        i.e. lie; 5.1 apart between η and 16η). Newton at η = 0 from that state; if it fails,
+        the overdamped state stays (logged)."""
+        sh, eta0 = self.shell, float(self.shell.eta.value)
+        keep = sh.u.x.array.copy()
+        sh.eta.value = 0.0
+        sh.reuse_jacobian = False
+        try:
+            its = sh.solve(raise_on_failure=False)
+        finally:
+            sh.eta.value = eta0
+            sh.reuse_jacobian = True
+        if its < 0:
+            sh.u.x.array[:] = keep
+            log.info("start: Newton without the viscous term failed; starting from the overdamped state")
+        else:
+            log.info("start: equilibrium of the initial concentration in %d Newton iterations (no viscous term)", its)
+        if sh.u_prev is not None:
+            sh.u_prev.x.array[:] = sh.u.x.array
 
     def _settle(self, apply, s: float = 1.0, max_steps: int = 1500) -> None:
         """Overdamped steps with the chemistry frozen until the shell rests on the ground
