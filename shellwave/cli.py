@@ -129,6 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         if comm.rank == 0:
             print(f"shellwave: error: {e}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # a second Ctrl-C / SIGTERM: abort now, without a checkpoint
+        print("shellwave: aborted (second interrupt); the last checkpoint, if any, is kept", file=sys.stderr)
+        return 130
     return 0
 
 
