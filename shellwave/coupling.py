@@ -495,13 +495,12 @@ class CoupledShell:
         to a fixed η instead, 16 substeps of 0.01 and 16 steps of 0.01 differed by 9e-3 in
         the pole's curvature radius at t = 0.16)."""
         ctl, dt, kmax = self.controller, self.dt, self.opt.max_cuts
-        if not ctl.times:  # no history to estimate from: start at the finest level and grow
+        if not ctl.times:
             ctl.push(self.t, self._chem_owned())
-            self.level = kmax
         done = 0  # substeps of the finest size dt/2^kmax completed in this step
         total = 2**kmax
         while done < total:
-            k = self.level if len(ctl.times) >= 3 else kmax
+            k = self.level if len(ctl.times) >= 3 else kmax  # no estimate yet: the finest level, then grow
             while done % 2**(kmax - k):  # a substep starts on its own grid
                 k += 1
             h = dt / 2**k

@@ -409,10 +409,6 @@ class StepController:
         self.times: list[float] = []
         self.states: list[np.ndarray] = []
 
-    def reset(self) -> None:
-        """Forget the history (e.g. after a discontinuity)."""
-        self.times, self.states = [], []
-
     def push(self, t: float, y: np.ndarray) -> None:
         """An accepted state (owned entries only)."""
         self.times = (self.times + [float(t)])[-3:]
