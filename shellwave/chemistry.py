@@ -26,9 +26,10 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
+from shellwave import schemes
 from shellwave.errors import InputError
 from shellwave.surface import dirichlet_energy_density, mass_density, metric
-from shellwave.timestepping import SCHEMES, IMEXBDF2, ImplicitTS, Leapfrog
+from shellwave.timestepping import IMEXBDF2, ImplicitTS, Leapfrog
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,6 @@ class FitzHughNagumo:
 
 Model = Telegraph | FitzHughNagumo
 
-VALID_SCHEMES = {"telegraph": ("cn", "bdf2", "beuler", "leapfrog"), "fhn": ("imex", "cn", "bdf2", "beuler")}
 
 
 def gaussian_pulse(distance: Callable[[np.ndarray], np.ndarray], *, sigma: float, C0: float = 1.0,
@@ -99,10 +99,10 @@ class SurfaceChemistry:
     def __init__(self, mesh, model: Model, *, dt: float, degree: int = 1, scheme: str | None = None,
                  displacement: fem.Function | None = None, t0: float = 0.0, prefix: str = "chem_",
                  petsc_options: dict | None = None, quadrature_degree: int | None = None):
-        scheme = scheme or ("cn" if model.name == "telegraph" else "imex")
-        if scheme not in VALID_SCHEMES[model.name]:
+        scheme = scheme or schemes.default(model.name)
+        if scheme not in schemes.VALID[model.name]:
             raise InputError(f"chemistry.scheme: '{scheme}' is not valid for {model.name}; "
-                             f"allowed: {', '.join(VALID_SCHEMES[model.name])}")
+                             f"allowed: {', '.join(schemes.VALID[model.name])}")
         if degree not in (1, 2):
             raise InputError(f"chemistry.degree: {degree} not in {{1, 2}}")
         if not dt > 0:
@@ -244,7 +244,3 @@ class SurfaceChemistry:
     @property
     def jacobian_assemblies(self) -> int:
         return getattr(self._integrator, "jacobian_assemblies", 0)
-
-
-def scheme_names() -> list[str]:
-    return sorted(set(SCHEMES) | {"leapfrog", "imex"})

@@ -162,7 +162,7 @@ def save_checkpoint(outdir: Path, cs: CoupledShell, arrival: ArrivalTimes, meta:
     tmp = ck / f"rank{comm.rank}.tmp.npz"
     np.savez(tmp, node_hash=np.array(_node_hash(cs)), **arrays)
     os.replace(tmp, ck / f"rank{comm.rank}.npz")
-    comm.barrier()
+    comm.barrier()  # meta.json marks a complete checkpoint: written after every rank's arrays
     write_json(comm, ck / "meta.json", {**meta, "t": snap["chem"]["t"], "ranks": comm.size,
                                         "stats": cs.stats, "steps_state": steps})
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from shellwave import schemes
 from shellwave.errors import InputError
 from shellwave.meshes import KINDS
 
@@ -82,9 +83,6 @@ def _check(section: str, f, value):
     return value
 
 
-#: chemistry schemes with an error-controlled variable step (the controller's order-2 estimate)
-ADAPTIVE_SCHEMES = ("cn", "bdf2")
-
 GEOMETRY_KEYS = ("R", "L", "a", "b", "c", "length", "rounding", "angle", "hole", "quarter", "Ri", "Ro")
 
 
@@ -116,7 +114,7 @@ class MeshSection(Section):
 class ChemistrySection(Section):
     _name = "chemistry"
     model: str = _spec("telegraph", choices=("telegraph", "fhn"))
-    scheme: str = _spec("", choices=("", "cn", "bdf2", "beuler", "leapfrog", "imex"))
+    scheme: str = _spec("", choices=("",) + schemes.all_names())
     degree: int = _spec(2, lo=1, hi=2)
     gamma: float = _spec(1.0, lo=0.0, lo_open=True)
     alpha: float = _spec(0.001, lo=0.0)
@@ -291,9 +289,9 @@ def from_dict(data: dict) -> Scene:
     if tsec.adaptive:
         if not has_shell:
             raise InputError("time.adaptive: adaptive steps are for coupled scenes (with a [shell] section)")
-        scheme = chem.scheme or ("cn" if chem.model == "telegraph" else "imex")
-        if scheme not in ADAPTIVE_SCHEMES:
-            raise InputError(f"time.adaptive: needs chemistry.scheme one of {', '.join(ADAPTIVE_SCHEMES)} "
+        scheme = chem.scheme or schemes.default(chem.model)
+        if scheme not in schemes.ERROR_CONSTANTS:
+            raise InputError(f"time.adaptive: needs chemistry.scheme one of {', '.join(schemes.ERROR_CONSTANTS)} "
                              f"(the scene's is '{scheme}', which takes fixed steps)")
     if "ground" in data:
         if shell.pins == "auto":

@@ -18,6 +18,7 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
+from shellwave import schemes
 from shellwave.errors import SolverError
 
 #: Default PETSc options of each named scheme (users override through the options database).
@@ -400,12 +401,10 @@ class StepController:
     checkpointed run resumes with the same steps as an uninterrupted one.
     """
 
-    CONSTANTS = {"cn": 1.0 / 12.0, "bdf2": 2.0 / 9.0}
-
     def __init__(self, scheme: str, tol: float, comm):
-        if scheme not in self.CONSTANTS:
+        if scheme not in schemes.ERROR_CONSTANTS:
             raise ValueError(f"StepController: scheme '{scheme}' has no error constant")
-        self.C, self.tol, self.comm = self.CONSTANTS[scheme], tol, comm
+        self.C, self.tol, self.comm = schemes.ERROR_CONSTANTS[scheme], tol, comm
         self.times: list[float] = []
         self.states: list[np.ndarray] = []
 
