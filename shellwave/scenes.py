@@ -73,7 +73,7 @@ def _check(section: str, f, value):
         if not isinstance(value, str):
             raise InputError(f"{key}: expected a string, got {value!r}")
     if md.get("choices") is not None and value not in md["choices"]:
-        raise InputError(f"{key}: '{value}' is not one of {', '.join(md['choices'])}")
+        raise InputError(f"{key}: '{value}' is not one of {', '.join(repr(c) if c == '' else c for c in md['choices'])}")
     lo, hi = md.get("lo"), md.get("hi")
     if lo is not None and (value < lo or (md.get("lo_open") and value == lo)):
         rng = f"{'>' if md.get('lo_open') else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
