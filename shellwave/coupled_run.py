@@ -49,7 +49,7 @@ from shellwave.geodesics import distance_function, origin_point, resolve_method
 from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.scenes import Scene
 from shellwave.shell import Material, ShellOptions, pin_points, rigid_pins
-from shellwave.simulation import Phases, _h, build_model, build_surface, end_time
+from shellwave.simulation import Phases, _h, build_model, build_surface, end_time, released_solvers
 
 log = logging.getLogger("shellwave")
 
@@ -225,6 +225,12 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
                 base: Path = Path("results"), resume=None, stop_after: int | None = None) -> Path:
     """``stop_after``: leave the loop after that many steps, as an interrupted run would
     (the checkpoint is kept, summary and csv files are not written)."""
+    with released_solvers() as hold:
+        return _run_coupled(scene, out, overwrite, comm, base, resume, stop_after, hold)
+
+
+def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, resume, stop_after: int | None,
+                 hold) -> Path:
     wall0 = time.perf_counter()
     PETSc.Log.begin()
     phases = Phases()
@@ -240,6 +246,7 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
 
     t0 = time.perf_counter()
     surface = build_surface(scene, comm)
+    hold(surface.mesh)
     phases.add("mesh", time.perf_counter() - t0)
     ch = scene.chemistry
     p0 = origin_point(surface, ch.origin)
@@ -248,6 +255,8 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
 
     t0 = time.perf_counter()
     cs = build_coupled(scene, surface)
+    for space in (cs.shell.V, cs.chem.V, cs.chem.W):
+        hold(space.dofmap.index_map)
     phases.add("setup", time.perf_counter() - t0)
     model = cs.model
     gamma = model.gamma

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import os
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,7 +58,7 @@ from petsc4py import PETSc
 from shellwave.errors import InputError, SolverError
 from shellwave.meshes import cell_diameter
 from shellwave.surface import reference_normal
-from shellwave.timestepping import _reason_name, set_from_options
+from shellwave.timestepping import _reason_name, set_from_options, weak_callback
 
 
 # -O1: the shell Jacobian's C code compiles ~40 % faster than at -O2 and assembles as fast
@@ -368,20 +369,20 @@ class KoiterShell:
             # A preconditions the LRC operator instead (GMRES: 2 iterations per Newton step).
             defaults.update({"ksp_type": "gmres", "ksp_rtol": 1e-12, "ksp_atol": 1e-14, "ksp_max_it": 20})
         defaults.update(self.opt.petsc_options)
-        self.snes.setFunction(self._residual, self.b)
+        self.snes.setFunction(weak_callback(self._residual), self.b)
         if self._vol is not None:
             self._g_mat = PETSc.Mat().createDense([self.b.getSizes(), 1], comm=comm)
             self._g_mat.setUp()
             self._g_mat.assemble()
             self.J_op = PETSc.Mat().createLRC(self.A, self._g_mat, None, self._g_mat)
-            self.snes.setJacobian(self._jacobian, self.J_op, self.A)
+            self.snes.setJacobian(weak_callback(self._jacobian), self.J_op, self.A)
         else:
-            self.snes.setJacobian(self._jacobian, self.A, self.A)
+            self.snes.setJacobian(weak_callback(self._jacobian), self.A, self.A)
         if self.opt.ground is not None:
             # contact and friction are far from quadratic: a line search on the energy (the
             # problem is a minimisation) instead of on ‖F‖, which stalls at the friction kink
-            self.snes.setObjective(self._objective)
-            self.snes.setLineSearchPreCheck(self._descent_precheck)
+            self.snes.setObjective(weak_callback(self._objective))
+            self.snes.setLineSearchPreCheck(weak_callback(self._descent_precheck))
         set_from_options(self.snes, pre, defaults)
         if self._sherman_morrison:
             ksp = self.snes.getKSP()
@@ -557,7 +558,7 @@ class _ShermanMorrison:
     per application, against GMRES's 2–3 (each with an LRC product) before."""
 
     def __init__(self, shell: "KoiterShell"):
-        self.sh = shell
+        self.sh = weakref.proxy(shell)  # the PC holds this context in C (see weak_callback)
         self.inner = None
 
     def setUp(self, pc):

@@ -6,14 +6,17 @@ second field's output only if asked for, no displacement/metric terms on a rigid
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from shellwave import meshes
 from shellwave.chemistry import FitzHughNagumo, SurfaceChemistry, Telegraph, gaussian_pulse
@@ -36,6 +39,22 @@ class Phases:
 
     def reduced(self, comm) -> dict[str, float]:
         return {k: comm.allreduce(v, op=MPI.MAX) for k, v in self.t.items()}
+
+
+@contextmanager
+def released_solvers():
+    """For a run function called inside: ``with released_solvers() as hold: return run(...,
+    hold=hold)``, the run passing to ``hold`` its mesh and the index maps its PETSc vectors
+    and matrices live on. When the run has returned, its solvers' PETSc objects are destroyed:
+    petsc4py defers destroying parallel objects to a collective ``garbage_cleanup`` on their
+    communicator, and until then they keep their LU factorisations and MPI communicators
+    (measured: 13 per coupled run on 2 ranks; MPICH has about 2000 per process, and the 2-rank
+    test session aborted with MPI_ERR_OTHER when they ran out)."""
+    held = []
+    yield held.append
+    gc.collect()
+    for obj in held:
+        PETSc.garbage_cleanup(obj.comm)
 
 
 def build_surface(scene: Scene, comm=MPI.COMM_WORLD) -> meshes.Surface:
@@ -66,12 +85,18 @@ def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
     if resume is not None or scene.shell is not None:
         from shellwave.coupled_run import run_coupled
         return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume)
+    with released_solvers() as hold:
+        return _run_rigid(scene, out, overwrite, comm, base, hold)
+
+
+def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Path:
     wall0 = time.perf_counter()
     phases = Phases()
     outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
 
     t0 = time.perf_counter()
     surface = build_surface(scene, comm)
+    hold(surface.mesh)
     phases.add("mesh", time.perf_counter() - t0)
 
     c = scene.chemistry
@@ -85,6 +110,8 @@ def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
     c0, v0 = gaussian_pulse(dist, sigma=c.sigma, C0=c.C0,
                             gamma=model.gamma if model.name == "telegraph" else None)
     chem.set_initial(c0, v0)
+    for space in (chem.V, chem.W):
+        hold(space.dofmap.index_map)
     phases.add("setup", time.perf_counter() - t0)
 
     written = [f for f in (chem.c, chem.second) if f.name in scene.output.fields]

@@ -11,6 +11,7 @@ left untouched, and PETSc keeps the LU factorisation because the matrix state is
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 import ufl
@@ -53,6 +54,19 @@ def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
     finally:
         for key in added:
             opts.delValue(prefix + key)
+
+
+def weak_callback(method):
+    """A PETSc callback that does not keep its object alive. PETSc holds callbacks in C, out of
+    reach of Python's cycle collector, so passing a bound method makes solver → callback →
+    solver a cycle that is never freed: each coupled run kept its mesh and its ~30 MPI
+    communicators (measured), and MPICH has about 2000 per process."""
+    ref = weakref.WeakMethod(method)
+
+    def call(*args, **kwargs):
+        return ref()(*args, **kwargs)
+
+    return call
 
 
 class ImplicitTS:
@@ -107,8 +121,8 @@ class ImplicitTS:
         else:
             defaults.update({"snes_type": "newtonls", "snes_linesearch_type": "basic"})
         defaults.update(petsc_options or {})
-        self.ts.setIFunction(self._ifunction, fem_petsc.create_vector(V))
-        self.ts.setIJacobian(self._ijacobian, self.A, self.A)
+        self.ts.setIFunction(weak_callback(self._ifunction), fem_petsc.create_vector(V))
+        self.ts.setIJacobian(weak_callback(self._ijacobian), self.A, self.A)
         self.ts.setTime(t0)
         self.ts.setTimeStep(dt)
         self.ts.setMaxTime(1e300)

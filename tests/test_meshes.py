@@ -34,6 +34,16 @@ def _surface(kind: str, order: int, size: float | None = None, **geometry) -> me
     return meshes.build(kind, size=size or SIZE[kind], order=order, **geometry)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _free_cached_surfaces():
+    """Each mesh holds MPI communicators (its index maps' neighbourhood communicators) and
+    MPICH has about 2000 per process: kept for the whole session, this module's ~40 cached
+    meshes used 230 of them (measured), and the 2-rank test run aborted later with
+    MPI_ERR_OTHER (make's "Error 15") when they ran out."""
+    yield
+    _surface.cache_clear()
+
+
 def _exact_area(kind: str, p: dict[str, float]) -> float:
     if kind == "sphere":
         return 4 * math.pi * p["R"] ** 2
