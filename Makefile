@@ -25,7 +25,7 @@ test-serial: $(STAMP)
 	$(PY) -m pytest -q --durations=10 $(PYTEST_ARGS)
 
 test-parallel: $(STAMP)
-	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q -m "parallel and not slow" -p no:cacheprovider $(PYTEST_ARGS)
+	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q --durations=10 -m "parallel and not slow" -p no:cacheprovider $(PYTEST_ARGS)
 
 verify: $(STAMP)
 	$(VENV)/bin/shellwave verify --json results/verify.json

@@ -108,7 +108,7 @@ def test_one_and_two_ranks_agree(tmp_path):
 def test_coupled_scene_one_and_two_ranks_agree(tmp_path):
     """The coupled driver gives the same answer on 1 and 2 ranks (tight shell tolerance, so
     that partition-dependent round-off cannot change the chord iteration counts)."""
-    tiny = ["starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0", "--set", "time.t_end=0.2",
+    tiny = ["starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0", "--set", "time.t_end=0.2", "--set", "coupling.start_steps=1",
             "--set", "time.dt=0.05", "--set", "coupling.shell_rtol=1e-10", "--set", "output.every=2"]
     res = {}
     for n in (1, 2):
@@ -134,7 +134,7 @@ def test_signal_stops_between_steps_and_resumes(tmp_path):
     from conftest import cli_command
 
     out = tmp_path / "run"
-    cmd, env = cli_command("run", "starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0",
+    cmd, env = cli_command("run", "starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0", "--set", "coupling.start_steps=1",
                            "--set", "time.t_end=2.0", "--set", "time.dt=0.05", "--set", "output.every=2",
                            "--out", str(out), np=2)
     env["PYTHONUNBUFFERED"] = "1"

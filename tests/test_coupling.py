@@ -18,7 +18,9 @@ from shellwave.simulation import build_surface
 
 pytestmark = pytest.mark.parallel
 
-TINY = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3"]
+# start_steps = 1: the mild starfish start needs no continuation (the same equilibrium to 1e-12
+# as 4 steps, measured; the start was 9 of a run's 12 s)
+TINY = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3", "coupling.start_steps=1"]
 
 
 def _summary(out):
