@@ -255,8 +255,6 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
 
     t0 = time.perf_counter()
     cs = build_coupled(scene, surface)
-    for space in (cs.shell.V, cs.chem.V, cs.chem.W):
-        hold(space.dofmap.index_map)
     phases.add("setup", time.perf_counter() - t0)
     model = cs.model
     gamma = model.gamma

@@ -44,12 +44,12 @@ class Phases:
 @contextmanager
 def released_solvers():
     """For a run function called inside: ``with released_solvers() as hold: return run(...,
-    hold=hold)``, the run passing to ``hold`` its mesh and the index maps its PETSc vectors
-    and matrices live on. When the run has returned, its solvers' PETSc objects are destroyed:
-    petsc4py defers destroying parallel objects to a collective ``garbage_cleanup`` on their
-    communicator, and until then they keep their LU factorisations and MPI communicators
-    (measured: 13 per coupled run on 2 ranks; MPICH has about 2000 per process, and the 2-rank
-    test session aborted with MPI_ERR_OTHER when they ran out)."""
+    hold=hold)``, the run passing its mesh to ``hold``. When the run has returned, its solvers'
+    PETSc objects are destroyed: petsc4py defers destroying parallel objects to a collective
+    ``garbage_cleanup`` on their communicator, and until then they keep their factorisations
+    and MPI communicators. MPICH has about 2000 per process; the 2-rank test session aborted
+    with MPI_ERR_OTHER when they ran out. Measured on 2 ranks: a coupled run kept 13, with this
+    cleanup 8 (what holds those was not found; serially 0)."""
     held = []
     yield held.append
     gc.collect()
@@ -110,8 +110,6 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
     c0, v0 = gaussian_pulse(dist, sigma=c.sigma, C0=c.C0,
                             gamma=model.gamma if model.name == "telegraph" else None)
     chem.set_initial(c0, v0)
-    for space in (chem.V, chem.W):
-        hold(space.dofmap.index_map)
     phases.add("setup", time.perf_counter() - t0)
 
     written = [f for f in (chem.c, chem.second) if f.name in scene.output.fields]

@@ -38,6 +38,21 @@ def shared_tmp(tmp_path_factory, comm):
     return Path(comm.bcast(str(p) if p else None, root=0))
 
 
+def free_communicators(comm=MPI.COMM_WORLD) -> int:
+    """How many more communicators MPI can create now (MPICH: about 2000 per process)."""
+    import gc
+    gc.collect()
+    made = []
+    try:
+        while len(made) < 5000:
+            made.append(comm.Dup())
+    except MPI.Exception:
+        pass
+    for c in made:
+        c.Free()
+    return len(made)
+
+
 def cli_command(*args, np=1) -> tuple[list[str], dict]:
     """The shellwave command line (under mpiexec for np > 1) and an environment without the
     parent's MPI variables, for a subprocess."""

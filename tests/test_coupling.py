@@ -58,6 +58,18 @@ def test_run_outputs_and_terms(starfish_run):
     assert kymo.shape[0] == 3 and np.all(np.isfinite(kymo))
 
 
+def test_a_run_frees_its_communicators(starfish_run, comm):
+    """A finished run releases its solvers and their MPI communicators (measured: 29–32 kept
+    per run when the PETSc callbacks held the solver, 0 serially and 8 on 2 ranks now)."""
+    from conftest import free_communicators
+    _, _, base = starfish_run
+    scene = scenes.load("starfish", TINY + ["time.t_end=0.1"])
+    run_coupled(scene, base / "free-0", comm=comm)   # first-use allocations (MPI, PETSc) not counted
+    before = free_communicators(comm)
+    run_coupled(scene, base / "free-1", comm=comm)
+    assert before - free_communicators(comm) <= 10
+
+
 def test_scene_leaves_out_unused_terms(comm):
     """Insensitive mode compiles no deformed metric into the chemistry; μ_V = 0 builds no volume
     forms (the faceted scenes' shell variant, so no extra compile)."""
