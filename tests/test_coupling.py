@@ -107,7 +107,7 @@ def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
     cuts steps (logged, counted) or stops with SNES's reason and keeps a checkpoint; no NaN."""
     _, _, base = starfish_run
     scene = scenes.load("starfish", TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.3",
-                                            "coupling.max_cuts=3", "coupling.relax_steps=0"])
+                                            "coupling.max_cuts=3", "coupling.relax_steps=0", "coupling.start_steps=4"])
     try:
         out = run_coupled(scene, base / "stiff", comm=comm)
     except SolverError as e:
