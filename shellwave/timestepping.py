@@ -57,10 +57,11 @@ def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
 
 
 def weak_callback(method):
-    """A PETSc callback that does not keep its object alive. PETSc holds callbacks in C, out of
-    reach of Python's cycle collector, so passing a bound method makes solver → callback →
-    solver a cycle that is never freed: each coupled run kept its mesh and its ~30 MPI
-    communicators (measured), and MPICH has about 2000 per process."""
+    """A PETSc callback that does not keep its object alive. A bound method makes
+    owner → solver → callback → owner a cycle through PETSc's C-side context, which the cycle
+    collector did not free in practice: each coupled run kept its mesh and its ~30 MPI
+    communicators (measured: all meshes of 3 runs alive after ``gc.collect()``), and MPICH has
+    about 2000 per process."""
     ref = weakref.WeakMethod(method)
 
     def call(*args, **kwargs):
