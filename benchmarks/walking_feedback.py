@@ -16,8 +16,9 @@ import argparse
 import json
 from pathlib import Path
 
-import h5py
 import numpy as np
+
+from shellwave.io import read_series
 
 WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 
@@ -25,10 +26,8 @@ WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 def front_speed(run: Path) -> dict:
     s = json.loads((run / "summary.json").read_text())
     p0 = np.asarray(s["chemistry"]["origin"], float)
-    with h5py.File(run / "arrival.h5") as f:
-        X = f["Mesh/mesh/geometry"][:]
-        g = f["Function/arrival_crossing"]
-        a = g[sorted(g)[-1]][:].ravel()
+    X, _, values = read_series(run / "arrival.h5", "arrival_crossing")
+    a = values[-1].ravel()
     R = float(np.linalg.norm(p0))
     cos = (X @ p0) / (np.linalg.norm(X, axis=1) * R)
     d = R * np.arccos(np.clip(cos, -1.0, 1.0))
