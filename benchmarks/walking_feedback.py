@@ -1,10 +1,10 @@
 """Does feedback make the walking sphere's waves faster? (Fig. 3: ~10 % higher frequency.)
 
-    python benchmarks/walking_feedback.py [--t-end 260] [--size 3] [--runs DIR_SENSITIVE DIR_INSENSITIVE]
+    python benchmarks/walking_feedback.py [--t-end 300] [--size 3] [--runs DIR_SENSITIVE DIR_INSENSITIVE]
 
 Runs walking-sphere and walking-sphere-insensitive (or reads finished runs) and reports per
-mode the wave period T (summary.json "locomotion"; it needs t_end past the second firing,
-≈ 280) and the first pulse's speed in the
+mode the wave period T (summary.json "locomotion"; the default t_end passes the second
+firing, ≈ 280) and the first pulse's speed in the
 reference frame: a least-squares fit of the first 0.5-crossing time (arrival.h5) against the
 polar distance R·θ from the origin, in distance windows that start past the initial pulse
 (3σ = 15) and end where the front is at t ≈ 200 (≈ 40). The period is not a wave property
@@ -47,7 +47,7 @@ def front_speed(run: Path) -> dict:
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("--t-end", type=float, default=260.0)
+    p.add_argument("--t-end", type=float, default=300.0)
     p.add_argument("--size", type=float, default=3.0)
     p.add_argument("--out", default="results/bench-walking-feedback")
     p.add_argument("--runs", nargs="+", default=None, metavar="DIR",
