@@ -33,8 +33,9 @@ verify: $(STAMP)
 report: $(STAMP)
 	$(VENV)/bin/shellwave verify --report results/report
 
+# the coupled-loop benchmark of issue 4 (~12 min on 2 ranks); the others: README, benchmarks/
 bench: $(STAMP)
-	$(PY) benchmarks/run.py
+	$(MPIEXEC) -n $(NP) $(PY) benchmarks/coupled_starfish.py
 
 clean:
 	rm -rf results .pytest_cache
