@@ -1,6 +1,6 @@
 """Work–precision of the coupled loop: shell tolerance and time step against error and time.
 
-    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5] [--only-adaptive]
+    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5] [--only-adaptive | --only-tol]
 
 The starfish scene; the reference is the run with the smallest dt and the tightest shell
 tolerance. Error measures: max |Δ r_H|/R over the kymograph (common output times), |Δ max c|
@@ -34,6 +34,7 @@ def main():
     p.add_argument("--crossings", type=float, default=0.5)
     p.add_argument("--out", default="results/bench-coupled-precision")
     p.add_argument("--only-adaptive", dest="only", action="store_true", help="the reference and the adaptive runs")
+    p.add_argument("--only-tol", dest="only_tol", action="store_true", help="the reference and the shell tolerances at dt 0.04")
     a = p.parse_args()
     comm = MPI.COMM_WORLD
     base = Path(a.out)
@@ -41,11 +42,14 @@ def main():
     t_end = T * round(a.crossings * math.pi / T)  # pole to pole is π R/γ (R = γ = 1); all runs end together
     # (splitting, dt, shell_rtol, adaptive tolerance or None); adaptive runs: dt is the largest substep
     runs = [("strang", 0.01, 1e-8, None), ("strang", 0.04, 1e-8, None), ("strang", 0.04, 1e-5, None),
-            ("strang", 0.04, 1e-3, None), ("strang", 0.04, 1e-2, None), ("strang", 0.02, 1e-3, None),
+            ("strang", 0.04, 1e-3, None), ("strang", 0.04, 1e-2, None), ("strang", 0.04, 3e-2, None),
+            ("strang", 0.04, 1e-1, None), ("strang", 0.02, 1e-3, None),
             ("strang", 0.08, 1e-3, None), ("lie", 0.04, 1e-3, None), ("lie", 0.02, 1e-3, None),
             ("strang", 0.16, 1e-3, 1e-2), ("strang", 0.16, 1e-3, 1e-3), ("strang", 0.16, 1e-3, 1e-4)]
     if a.only:
         runs = [runs[0]] + [r for r in runs[1:] if r[3] is not None]
+    elif a.only_tol:
+        runs = [runs[0]] + [r for r in runs[1:] if r[0] == "strang" and r[1] == 0.04 and r[3] is None]
     res = []
     for split, dt, tol, atol in runs:
         name = f"{split}-dt{dt}-tol{tol:g}" + (f"-adaptive{atol:g}" if atol else "")

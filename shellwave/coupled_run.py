@@ -406,6 +406,9 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                       "origin": p0, "distance": method, "jacobian_assemblies": cs.chem.jacobian_assemblies},
         "shell": {"dofs": cs.shell.V.dofmap.index_map.size_global * 3, "terms": cs.shell.terms, **cs.stats,
                   "negative_curvature_steps": cs.shell.negative_curvature_steps,
+                  # work of the whole run (start and output solves included), machine-independent
+                  "residual_assemblies": cs.shell.counts["residual"], "jacobian_assemblies": cs.shell.counts["jacobian"],
+                  "lu_factorisations_all_solvers": int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]),
                   "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1)},
         "active_terms": active_terms(cs),
         "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,

@@ -20,7 +20,9 @@ is compiled into it, and the shell is solved at c^{n+1}.
 
 Shell solves keep the Jacobian and its LU across steps (a chord method: SNES lag -1, the
 factorisation persists) and start from the extrapolation 2uⁿ − uⁿ⁻¹. The Jacobian is refreshed
-when a solve needed more than ``refresh_its`` iterations or failed. A failure of the shell or
+when a solve needed more iterations than a refresh costs (at least ``refresh_its``) or failed; a
+chord whose observed rate says it would need more than that stops early (``_chord_test``), and
+after a fresh-but-frozen Jacobian failed, Newton goes first for the next solves. A failure of the shell or
 of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts`` levels)
 with a log line; beyond that the step fails with the solvers' reasons. With a viscous term,
 a failed shell solve is first retried as an overdamped relaxation at the frozen chemistry
@@ -129,8 +131,11 @@ class CoupledShell:
         self._h_chem = None                        # the step from cⁿ⁻¹ to cⁿ
         self.times = StepTimes()
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
-                      "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0}
+                      "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0,
+                      "slow_chords": 0}
         self._refresh = True
+        self._skip_fresh = self._fresh_backoff = 0
+        self._chord_slow = None
         self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
         self._iter_cost = None      # seconds of one chord iteration (residual + solve)
         self.controller = None
@@ -213,22 +218,61 @@ class CoupledShell:
         if its > 0:
             per_it = iter_t / its
             self._iter_cost = per_it if self._iter_cost is None else 0.5 * (self._iter_cost + per_it)
+        if its > self._refresh_limit():
+            self._refresh = True
+        return its
+
+    def _refresh_limit(self) -> float:
         limit = self.opt.refresh_its
         if self._refresh_cost and self._iter_cost:
             limit = max(limit, 0.5 * self._refresh_cost / self._iter_cost)
-        if its > limit:
-            self._refresh = True
-        return its
+        return limit
+
+    def _chord_test(self, snes, its, norms):
+        """SNES convergence test of a chord attempt: PETSc's default test (rtol, atol, max_it)
+        plus a budget. A chord that will not converge within the refresh limit (rate from its
+        last two iterations) leads to a refresh after the solve anyway, so when more than 3
+        iterations are still to go it stops now and the fresh Jacobian does the rest
+        (measured on the starfish: chords of 13–30 iterations where a fresh Jacobian takes 2–4)."""
+        R = PETSc.SNES.ConvergedReason
+        fnorm = norms[2]
+        rtol, atol, _, max_it = snes.getTolerances()
+        if its == 0:
+            self._chord_f = []
+        self._chord_f.append(fnorm)
+        f = self._chord_f
+        if not math.isfinite(fnorm):
+            return R.DIVERGED_FUNCTION_NANORINF
+        if fnorm < atol:
+            return R.CONVERGED_FNORM_ABS
+        if its > 0 and fnorm <= rtol * f[0]:
+            return R.CONVERGED_FNORM_RELATIVE
+        if its >= max_it:
+            return R.DIVERGED_MAX_IT
+        if its >= 2:
+            rho = math.sqrt(f[-1] / f[-3])  # two steps: chord residuals alternate
+            target = max(rtol * f[0], atol)
+            left = math.inf if rho >= 1.0 else math.log(target / fnorm) / math.log(rho)
+            if left > 3 and its + left > self._refresh_limit():
+                self._chord_slow = (its, its + left)
+                return R.DIVERGED_MAX_IT
+        return R.ITERATING
 
     def _solve_with_refresh(self, u_start: np.ndarray) -> int:
         """Chord on the kept LU; on failure a fresh Jacobian; then full Newton from the
         predictor and, last, full Newton from the last state (a predictor after a snap-through
         can land far from the next equilibrium)."""
+        from shellwave.timestepping import _reason_name
+
         sh = self.shell
         u_try = sh.u.x.array.copy()
         # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
         # nonlinearity (measured: it failed after 30 iterations on most steps): go to Newton
-        middle = [] if sh.opt.ground is not None else ["fresh"]
+        # where a fresh-but-frozen Jacobian just failed (strongly nonlinear steps, e.g. the
+        # starfish's refocusing at the antipode: 6 steps in a row), Newton goes first for the
+        # next 1, 2, 4, 8 solves (doubling while it keeps failing)
+        middle = [] if sh.opt.ground is not None or self._skip_fresh > 0 else ["fresh"]
+        self._skip_fresh = max(self._skip_fresh - 1, 0)
         attempts = (["chord"] if not self._refresh else []) + middle + ["newton"]
         if not np.array_equal(u_try, u_start):
             attempts.append("newton from the last state")
@@ -241,15 +285,27 @@ class CoupledShell:
                 sh.u.x.array[:] = u_start
             if sh.u_prev is not None:
                 sh.u_prev.x.array[:] = u_start
-            its = sh.solve(raise_on_failure=False)
-            sh.reuse_jacobian = True
+            self._chord_slow = None
+            sh.snes.setConvergenceTest(self._chord_test if how == "chord" else "default")
+            try:
+                its = sh.solve(raise_on_failure=False)
+            finally:
+                sh.snes.setConvergenceTest("default")
+                sh.reuse_jacobian = True
+            reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
+            log.debug("shell %s at t=%.4g: %d iterations, %s", how, self.t, sh.snes.getIterationNumber(), reason)
+            if how == "fresh":
+                self._fresh_backoff = 0 if its >= 0 else max(2 * self._fresh_backoff, 1)
+                self._skip_fresh = min(self._fresh_backoff, 8)
             if its >= 0:
                 self._refresh = how.startswith("newton")  # the kept LU is Newton's last, refresh next time
                 return its
-            from shellwave.timestepping import _reason_name
-            reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
-            sh.u.x.array[:] = u_try if k == 0 else u_start
-            if k + 1 < len(attempts):
+            sh.u.x.array[:] = u_try
+            if self._chord_slow is not None:
+                log.debug("shell: chord too slow at t=%.4g (%d iterations done, ~%.0f needed); fresh Jacobian",
+                          self.t, *self._chord_slow)
+                self.stats["slow_chords"] += 1
+            elif k + 1 < len(attempts):
                 log.info("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,
                          attempts[k + 1])
         sh.u.x.array[:] = u_start

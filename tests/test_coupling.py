@@ -131,6 +131,32 @@ def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
     assert np.isfinite(s["diagnostics"]["max_c_final"])
 
 
+def test_chord_budget_stops_a_slow_chord(starfish_run, comm):
+    """The chord attempt's convergence test: PETSc's tests, plus a stop when the observed rate
+    says the tolerance is more than 3 iterations and the refresh limit away."""
+    from petsc4py import PETSc
+    R = PETSc.SNES.ConvergedReason
+    scene, _, _ = starfish_run
+    cs = build_coupled(scene, build_surface(scene, comm))
+    snes = cs.shell.snes
+    rtol = snes.getTolerances()[0]
+    assert rtol == scene.coupling.shell_rtol
+    cs._refresh_cost, cs._iter_cost = 20.0, 1.0  # a refresh costs 20 iterations: limit 10
+    assert cs._refresh_limit() == 10
+
+    def run(norms):
+        return [cs._chord_test(snes, k, (0.0, 0.0, f)) for k, f in enumerate(norms)]
+
+    fast = [1.0, 0.1, 0.01, 0.9 * rtol]
+    assert run(fast) == [R.ITERATING] * 3 + [R.CONVERGED_FNORM_RELATIVE]
+    slow = [1.0, 0.8, 0.64]  # rate 0.8: ~31 iterations to 1e-3
+    assert run(slow)[-1] == R.DIVERGED_MAX_IT and cs._chord_slow[0] == 2 and 25 < cs._chord_slow[1] < 35
+    cs._chord_slow = None
+    nearly = [1.0, 0.3, 0.09, 0.027]  # rate 0.3: converges at 6 < 10, so it goes on
+    assert run(nearly) == [R.ITERATING] * 4 and cs._chord_slow is None
+    assert run([1.0, float("nan")])[-1] == R.DIVERGED_FUNCTION_NANORINF
+
+
 def test_invalid_coupled_scenes():
     with pytest.raises(InputError, match="coupling"):
         scenes.load("telegraph-sphere", ["coupling.mode=sensitive"])
