@@ -33,7 +33,7 @@ verify: $(STAMP)
 report: $(STAMP)
 	$(VENV)/bin/shellwave verify --report results/report
 
-# the coupled-loop benchmark of issue 4 (~12 min on 2 ranks); the others: README, benchmarks/
+# the coupled-loop benchmark of issue 4 (12–19 min on 2 ranks); the others: README, benchmarks/
 bench: $(STAMP)
 	$(MPIEXEC) -n $(NP) $(PY) benchmarks/coupled_starfish.py
 

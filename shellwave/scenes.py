@@ -372,7 +372,7 @@ BUILTIN["starfish"] = _scene(
     "h/R = 0.05), one pole-to-pole crossing (default scene, coarse)", _OOCYTE,
     shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.5, "A_I": 0.5, "mu_V": 24.0, "viscosity": 1e-3},
     # the mild start needs no continuation (4 steps: the same t = 0 kymograph to 5e-9, 2x the start time)
-    coupling={"mode": "sensitive", "splitting": "strang", "start_steps": 1})
+    coupling={"start_steps": 1})
 BUILTIN["ascidian"] = _scene(
     "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
     "h/R = 0.05), one crossing", _OOCYTE,
