@@ -233,6 +233,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                  hold) -> Path:
     wall0 = time.perf_counter()
     PETSc.Log.begin()
+    lu_count0 = PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]  # the log spans a process's runs
     phases = Phases()
     meta = data = None
     if resume is not None:
@@ -408,7 +409,8 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                   "negative_curvature_steps": cs.shell.negative_curvature_steps,
                   # work of the whole run (start and output solves included), machine-independent
                   "residual_assemblies": cs.shell.counts["residual"], "jacobian_assemblies": cs.shell.counts["jacobian"],
-                  "lu_factorisations_all_solvers": int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]),
+                  "lu_factorisations_all_solvers": int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]
+                                                       - lu_count0),
                   "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1)},
         "active_terms": active_terms(cs),
         "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,
