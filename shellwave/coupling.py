@@ -53,6 +53,7 @@ from petsc4py import PETSc
 from shellwave.chemistry import SurfaceChemistry
 from shellwave.errors import InputError, SolverError
 from shellwave.shell import Activation, KoiterShell, Material, ShellOptions
+from shellwave.timestepping import StepController, _reason_name
 
 log = logging.getLogger("shellwave")
 
@@ -141,7 +142,6 @@ class CoupledShell:
         self.controller = None
         self.level = 0              # adaptive mode: the next substep is dt/2^level
         if self.opt.adaptive_tol is not None:
-            from shellwave.timestepping import StepController
             self.controller = StepController(self.chem.scheme, self.opt.adaptive_tol, mesh.comm)
             self.stats.update({"substeps": 0, "rejected_substeps": 0, "min_substep": dt})
 
@@ -262,8 +262,6 @@ class CoupledShell:
         """Chord on the kept LU; on failure a fresh Jacobian; then full Newton from the
         predictor and, last, full Newton from the last state (a predictor after a snap-through
         can land far from the next equilibrium)."""
-        from shellwave.timestepping import _reason_name
-
         sh = self.shell
         u_try = sh.u.x.array.copy()
         # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
@@ -328,8 +326,6 @@ class CoupledShell:
         ×4 until a step converges and lowered ×4 after easy ones; done when a step converges at
         the scene's η. The shell's relaxation time is far below the wave's (MODEL.md §1.5), so the
         chemistry waits. Returns (Newton iterations spent, "") or (-1, why) with the state put back."""
-        from shellwave.timestepping import _reason_name
-
         sh = self.shell
         eta0, m, total = float(sh.eta.value), 4.0, 0
         wait, easy, fails = 1, 0, 0  # easy steps before η is lowered; doubled after each failure (no ping-pong)
@@ -463,8 +459,6 @@ class CoupledShell:
         Below full load (s < 1) each step also raises the load. A step that fails is retried
         with 4× the viscosity (a shorter pseudo-time step) and half the load increment; the
         viscosity relaxes back once steps are easy, and rest is only judged at the scene's."""
-        from shellwave.timestepping import _reason_name
-
         sh = self.shell
         tol = 10 * float(sh.ground.eps.value)
         eta0 = float(sh.eta.value)
