@@ -299,6 +299,9 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
         written.append(p_fun)
     writer = FieldWriter(outdir / fields_name, surface.mesh, written) if scene.output.xdmf else None
 
+    # the smallest signed area ratio seen at the output steps (< 0: an element folds; see KoiterShell.area_ratio)
+    area_min = dict(meta["area_min"]) if meta is not None and "area_min" in meta else {"ratio": np.inf, "t": None, "X": None}
+
     def output(n: int, t: float) -> None:
         t1 = time.perf_counter()
         with cs.synced():
@@ -315,11 +318,16 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
             shape_rows.append([t, cs.chem.total(), vol, *cen.tolist(), umax, spread])
             if prof is not None and surface.kind in ("sphere", "ellipsoid"):
                 kymo_rows.append([t, *shape.mean_curvature_radius(prof["rho"], prof["z"]).tolist()])
+            ratio, at = cs.shell.area_ratio()
+            if ratio < area_min["ratio"]:
+                if ratio < 0.25 <= area_min["ratio"]:
+                    log.warning("t=%.6g%s", t, cs.shell.fold_note())
+                area_min.update(ratio=ratio, t=t, X=at.tolist())
         phases.add("output", time.perf_counter() - t1)
 
     def meta_now(n: int) -> dict:
         return {"scene": scene.as_dict(), "step": n, "rows": rows, "shape_rows": shape_rows, "kymo_rows": kymo_rows,
-                "loco_rows": tracker.rows if tracker else []}
+                "loco_rows": tracker.rows if tracker else [], "area_min": area_min}
 
     tracker = None
     if cs.shell.opt.ground is not None:
@@ -411,7 +419,9 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                   "residual_assemblies": cs.shell.counts["residual"], "jacobian_assemblies": cs.shell.counts["jacobian"],
                   "lu_factorisations_all_solvers": int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]
                                                        - lu_count0),
-                  "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1)},
+                  "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1),
+                  "min_area_ratio": area_min["ratio"] if np.isfinite(area_min["ratio"]) else None, "min_area_ratio_t": area_min["t"],
+                  "min_area_ratio_X": area_min["X"]},
         "active_terms": active_terms(cs),
         "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,
         "t_final": cs.t,

@@ -346,6 +346,7 @@ class CoupledShell:
                         limit = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
                         why = (f"relaxation gave up after {limit} ("
                                + _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason()) + ")")
+                        why += sh.fold_note()  # the last pseudo-state: the mesh may be what fails
                         break
                     m *= 4.0
                     wait, easy = min(2 * wait, 16), 0
@@ -475,7 +476,7 @@ class CoupledShell:
                 apply(s)
                 if sh.eta.value > 1e4 * eta0:
                     raise SolverError(f"settling on the ground failed at load s={s:.4g}: the overdamped step "
-                                      f"did not converge at 10^4 times the viscosity ({reason})")
+                                      f"did not converge at 10^4 times the viscosity ({reason})" + sh.fold_note())
                 sh.eta.value *= 4.0
                 ds *= 0.5
                 log.info("settling: overdamped step at s=%.4g failed (%s); viscosity ×%g, load step %.3g",

@@ -546,6 +546,40 @@ class KoiterShell:
         return {"normal_force": force, "weight": g.weight_per_area * area0, "patch_area": area,
                 "max_penetration": pen}
 
+    def area_ratio(self) -> tuple[float, np.ndarray]:
+        """The smallest signed ratio of deformed to reference area element, (F t0 × F t1)·n₀/|n₀|²
+        with n₀ = t0 × t1, over the mesh (at the points of a DG space of degree 2p), and where it is
+        (reference coordinates). Below 0 the deformed surface folds back inside an element: its
+        normal flips, the hinge angle meets the atan2 cut at π and the energy jumps (measured on the
+        walking prism at mesh size 10: a fold in the end face, after which no Newton step converged)."""
+        if not hasattr(self, "_ratio"):
+            J = ufl.Jacobian(self.mesh)
+            k = kinematics(self.mesh, self.u)
+            n, n0 = ufl.cross(k.F * J[:, 0], k.F * J[:, 1]), ufl.cross(J[:, 0], J[:, 1])
+            Q = fem.functionspace(self.mesh, ("DG", 2 * self.opt.degree))
+            self._ratio = fem.Function(Q)
+            self._ratio_expr = fem.Expression(ufl.dot(n, n0) / ufl.dot(n0, n0), Q.element.interpolation_points,
+                                              jit_options=JIT)
+            self._ratio_X = Q.tabulate_dof_coordinates()
+        self._ratio.interpolate(self._ratio_expr)
+        nloc = self._ratio.function_space.dofmap.index_map.size_local
+        r = self._ratio.x.array[:nloc]
+        i = int(r.argmin()) if r.size else -1
+        local = (float(r[i]) if r.size else np.inf, self.mesh.comm.rank)
+        val, owner = self.mesh.comm.allreduce(local, op=MPI.MINLOC)
+        where = self.mesh.comm.bcast(self._ratio_X[i] if self.mesh.comm.rank == owner else None, root=owner)
+        return val, np.asarray(where)
+
+    def fold_note(self, below: float = 0.25) -> str:
+        """A clause for failure messages when an element is folded or crushed (ratio < ``below``)."""
+        val, X = self.area_ratio()
+        if val >= below:
+            return ""
+        at = "(" + ", ".join(f"{v:.3g}" for v in X) + ")"
+        what = "folds back inside an element" if val < 0 else f"is crushed to {100 * val:.0f} % of its area"
+        return (f"; the surface {what} near X={at} (signed area ratio {val:.3g}): "
+                f"the mesh does not resolve this deformation (refine mesh.size)")
+
     def residual_norm(self) -> float:
         fem_petsc.assign(self.u, self.x)
         self._residual(self.snes, self.x, self.b)

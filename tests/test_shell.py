@@ -80,6 +80,24 @@ def test_viscous_relaxation_of_a_free_sphere(free_sphere):
     assert np.max(np.abs(mean_u)) < 1e-10, mean_u
 
 
+def test_area_ratio_finds_crushed_and_folded_elements(free_sphere):
+    """x = λX scales every area element by λ² (exact for the P2 interpolant); the mirror image
+    x = (X, Y, -Z) reverses the orientation: ratio -(1 - 2 n_z²), -1 on the equator."""
+    sh = free_sphere
+    try:
+        assert abs(sh.area_ratio()[0] - 1.0) < 1e-10 and sh.fold_note() == ""
+        sh.u.interpolate(lambda x: -0.5 * x)
+        ratio, _ = sh.area_ratio()
+        assert abs(ratio - 0.25) < 1e-10
+        assert "crushed to 25 %" in sh.fold_note(below=0.3)
+        sh.u.interpolate(lambda x: np.vstack([0 * x[0], 0 * x[0], -2 * x[2]]))
+        ratio, X = sh.area_ratio()
+        assert -1.0 - 1e-10 <= ratio < -0.95 and abs(X[2]) < 0.1
+        assert "folds back inside an element" in sh.fold_note()
+    finally:
+        sh.u.x.array[:] = 0.0
+
+
 def test_strong_contraction_needs_and_gets_continuation():
     """A_C c = 3 (area to 5 %): plain Newton fails with a named reason; continuation converges
     to the exact compatible radius e^{-1.5}."""
