@@ -428,10 +428,13 @@ for _mode in ("sensitive", "insensitive"):
         f"walking-prism{_suffix}", f"Fig. 3d,e: FHN pulses make a triangular prism (all edges L = 2.3 R = 57.5, "
         f"h = 0.084 R, A_C = 0.2, μ_V = 11.1 Yh/L⁴) lying on a side face walk; {_mode} waves from a vertex",
         _WALKING,
-        mesh={"kind": "prism", "a": 57.5, "length": 57.5, "size": 5.0, "order": 2},
+        mesh={"kind": "prism", "a": 57.5, "length": 57.5, "size": 10.0, "order": 2},
         chemistry={"origin": "vertex"},
         ground={"normal": [0.0, 1.0, 0.0]},
-        shell={"Y": 1.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.1,
+        # Y = 100: the paper does not give Y; at Y = 1 (ρgL³/D ≈ 1100) the first pulse crushes
+        # an end wall until an element folds (README "Walking"); viscosity 1e-3 Yh/ℓ² keeps the
+        # absolute η of 0.1 at Y = 1 (0.1 at Y = 100 let the viscous force carry 25 % of the weight)
+        shell={"Y": 100.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.001,
                "pins": "none"},
         coupling={"mode": _mode})
 

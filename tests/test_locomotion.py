@@ -71,19 +71,40 @@ def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
 
 
 def test_prism_settles_under_its_weight(tmp_path_factory):
-    """The prism sags far under its weight (ρgL³/D ≈ 1100 at L = 57.5): its faces buckle on the
-    way, Newton meets uphill directions (an indefinite Hessian: without the descent pre-check
-    the start stopped at a limit point at 0.919 of the weight) and still ends at rest with the
-    weight carried by the ground."""
+    """At Y = 1 (not the scene's 100) the prism sags far under its weight (ρgL³/D ≈ 1100 at
+    L = 57.5): its faces buckle on the way, Newton meets uphill directions (an indefinite Hessian:
+    without the descent pre-check the start stopped at a limit point at 0.919 of the weight) and
+    still ends at rest with the weight carried by the ground."""
     from pathlib import Path
     from shellwave.coupled_run import run_coupled
     comm = MPI.COMM_WORLD
     base = tmp_path_factory.mktemp("prism") if comm.rank == 0 else None
     out = Path(comm.bcast(str(base) if base else None)) / "prism"
-    run_coupled(scenes.load("walking-prism", ["mesh.size=10.0", "time.t_end=1.0"]), out, overwrite=True, comm=comm)
+    run_coupled(scenes.load("walking-prism", ["mesh.size=10.0", "shell.Y=1.0", "shell.viscosity=0.1",
+                                                "time.t_end=1.0"]), out, overwrite=True, comm=comm)
     comm.barrier()  # rank 0 writes summary.json and locomotion.csv
     s = json.loads((out / "summary.json").read_text())
     assert s["shell"]["negative_curvature_steps"] > 0
     data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
     assert np.all(np.abs(data["normal_force_over_weight"] - 1) < 1e-3), data["normal_force_over_weight"]
     assert np.isfinite(data["stored_energy"]).all() and np.all(data["patch_area"] > 0)
+
+
+def test_prism_scene_stands_at_its_defaults(tmp_path_factory):
+    """The scene's Y = 100 (ρgL³/D = 11): the prism settles and carries its weight
+    on the ground, its elements far from crushed (at Y = 1 an end wall's element folds during the
+    first pulse, README "Walking"). Same mesh and terms as the test above: no new compile."""
+    from pathlib import Path
+    from shellwave.coupled_run import run_coupled
+    comm = MPI.COMM_WORLD
+    base = tmp_path_factory.mktemp("prism100") if comm.rank == 0 else None
+    out = Path(comm.bcast(str(base) if base else None)) / "prism"
+    scene = scenes.load("walking-prism", ["time.t_end=4.0", "output.every=2"])
+    assert scene.shell.Y == 100.0 and scene.mesh.size == 10.0
+    run_coupled(scene, out, overwrite=True, comm=comm)
+    comm.barrier()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["shell"]["step_cuts"] == 0 and s["shell"]["relaxations"] == 0
+    assert 0.7 < s["shell"]["min_area_ratio"] < 1.0
+    data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
+    assert np.all(np.abs(data["normal_force_over_weight"] - 1) < 2e-3), data["normal_force_over_weight"]
