@@ -84,7 +84,9 @@ def test_area_ratio_finds_crushed_and_folded_elements(free_sphere):
     """x = λX scales every area element by λ² (exact for the P2 interpolant); the mirror image
     x = (X, Y, -Z) reverses the orientation: ratio -(1 - 2 n_z²), -1 on the equator."""
     sh = free_sphere
+    keep = sh.u.x.array.copy()  # the module's other tests leave a relaxed state
     try:
+        sh.u.x.array[:] = 0.0
         assert abs(sh.area_ratio()[0] - 1.0) < 1e-10 and sh.fold_note() == ""
         sh.u.interpolate(lambda x: -0.5 * x)
         ratio, _ = sh.area_ratio()
@@ -95,7 +97,7 @@ def test_area_ratio_finds_crushed_and_folded_elements(free_sphere):
         assert -1.0 - 1e-10 <= ratio < -0.95 and abs(X[2]) < 0.1
         assert "folds back inside an element" in sh.fold_note()
     finally:
-        sh.u.x.array[:] = 0.0
+        sh.u.x.array[:] = keep
 
 
 def test_strong_contraction_needs_and_gets_continuation():
