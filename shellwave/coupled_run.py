@@ -321,7 +321,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
             ratio, at = cs.shell.area_ratio()
             if ratio < area_min["ratio"]:
                 if ratio < 0.25 <= area_min["ratio"]:
-                    log.warning("t=%.6g%s", t, cs.shell.fold_note())
+                    log.warning("t=%.6g%s", t, cs.shell.fold_note(measured=(ratio, at)))
                 area_min.update(ratio=ratio, t=t, X=at.tolist())
         phases.add("output", time.perf_counter() - t1)
 

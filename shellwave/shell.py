@@ -570,9 +570,10 @@ class KoiterShell:
         where = self.mesh.comm.bcast(self._ratio_X[i] if self.mesh.comm.rank == owner else None, root=owner)
         return val, np.asarray(where)
 
-    def fold_note(self, below: float = 0.25) -> str:
-        """A clause for failure messages when an element is folded or crushed (ratio < ``below``)."""
-        val, X = self.area_ratio()
+    def fold_note(self, below: float = 0.25, measured: tuple[float, np.ndarray] | None = None) -> str:
+        """A clause for failure messages when an element is folded or crushed (ratio < ``below``);
+        ``measured``: an ``area_ratio()`` result of the current state (not measured again)."""
+        val, X = measured if measured is not None else self.area_ratio()
         if val >= below:
             return ""
         at = "(" + ", ".join(f"{v:.3g}" for v in X) + ")"
