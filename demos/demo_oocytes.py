@@ -20,6 +20,7 @@
 #     mpiexec -n 2 python demos/demo_oocytes.py
 #
 # `SHELLWAVE_DEMO_QUICK=1`: coarse mesh and steps, starfish only (used by the tests).
+# `SHELLWAVE_DEMO_SCENES=starfish` (or `ascidian`) runs one scene.
 # Output in `results/demo_oocytes/`: kymograph PNG + CSV per scene, outlines PNG, speeds CSV.
 
 # %%
@@ -42,7 +43,9 @@ from shellwave.io import read_series, write_csv
 
 # %%
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
-names = ["starfish"] if quick else ["starfish", "ascidian"]
+names = os.environ.get("SHELLWAVE_DEMO_SCENES", "starfish" if quick else "starfish,ascidian").split(",")
+if not names or not set(names) <= {"starfish", "ascidian"}:
+    raise SystemExit(f"SHELLWAVE_DEMO_SCENES={','.join(names)}: allowed a comma list of starfish, ascidian")
 # quick: 0.9 of a crossing (on this coarse mesh the refocusing pulse shrinks below one
 # element at the south pole and the shell solve fails there: DIVERGED_MAX_IT, measured)
 overrides = (["mesh.size=0.3", "time.dt=0.1", "time.crossings=0.9", "output.every=2"] if quick
