@@ -103,7 +103,8 @@ WALKING_TABLE = ["shape", "mode", "period", "pulses", "pulses_forward", "mean_st
 
 
 def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
-    """Fig. 3a from finished runs: distance/R against t/T per shape, both modes on one axis.
+    """Fig. 3a from finished runs: distance/R against t/T per shape, both modes on one axis,
+    with the contact patch area and the max penetration/h below it.
 
     ``runs`` maps (shape, mode) to a run folder; returns the rows of WALKING_TABLE (rank 0 only:
     reads files, writes ``png``)."""
@@ -115,9 +116,12 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
     import matplotlib.pyplot as plt
 
     shapes = list(dict.fromkeys(s for s, _ in runs))
-    fig, axes = plt.subplots(1, len(shapes), figsize=(5.5 * len(shapes), 4), squeeze=False)
+    fig, axes = plt.subplots(3, len(shapes), figsize=(5.5 * len(shapes), 8.5), squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": [2, 1, 1]})
     table = []
-    for ax, shp in zip(axes[0], shapes):
+    for col, shp in enumerate(shapes):
+        ax, ax_patch, ax_pen = axes[:, col]
+        T = float("nan")
         for mode, style in (("sensitive", "-"), ("insensitive", "--")):
             if (shp, mode) not in runs:
                 continue
@@ -126,18 +130,25 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
             loco = s["locomotion"]
             data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
             ell = s["scene"]["mesh"].get("R") or s["scene"]["mesh"].get("a")
+            h = s["scene"]["shell"]["h"]
             T = loco["period"] or float("nan")
+            x = data["t"] / T if np.isfinite(T) else data["t"]
             dist_R = data["distance"] * ell / R
-            ax.plot(data["t"] / T if np.isfinite(T) else data["t"], dist_R, style, label=f"{mode} (T = {T:.4g})")
+            ax.plot(x, dist_R, style, label=f"{mode} (T = {T:.4g})")
+            ax_patch.plot(x, data["patch_area"], style, lw=0.8, label=mode)
+            ax_pen.plot(x, data["max_penetration"] / h, style, lw=0.8, label=mode)
             steps = [v * ell / R for v in loco["displacement_per_pulse_over_length"]]
             table.append([shp, mode, T, len(steps), loco["pulses_forward"],
                           float(np.mean(steps)) if steps else float("nan"), float(dist_R[-1]),
                           loco["max_penetration_over_h"], *loco["normal_force_over_weight_range"],
                           s["wall_time"]["loop"]])
-        ax.set_xlabel("t / T" if np.isfinite(T) else "t")
         ax.set_ylabel("distance along the wave / R")
         ax.set_title(f"walking {shp}")
         ax.legend()
+        ax_patch.set_ylabel("contact patch area")
+        ax_patch.set_yscale("log")
+        ax_pen.set_ylabel("max penetration / h")
+        ax_pen.set_xlabel("t / T" if np.isfinite(T) else "t")
     fig.tight_layout()
     fig.savefig(png, dpi=130)
     plt.close(fig)
