@@ -12,7 +12,7 @@ measure J = exp(-A_C c) of the time derivative and the reaction enters:
 
 i.e. c_t = γ² e^{A_C c} Δ₀c + f(c): diffusion is faster where c is high. The front speed in the
 reference frame (least-squares fit of the first 0.5-crossing time against R·θ for
-15 ≤ R·θ ≤ 30, as benchmarks/walking_feedback.py) is printed per mesh size and A_C; A_C = 0 is
+15 ≤ R·θ ≤ 30, benchmarks/walking_feedback.py's fit) is printed per mesh size and A_C; A_C = 0 is
 the rigid sphere (equal to `shellwave run fhn-sphere` with the same settings). Serial.
 """
 
@@ -31,6 +31,7 @@ from shellwave.diagnostics import ArrivalTimes
 from shellwave.geodesics import distance_function, origin_point, resolve_method
 from shellwave.simulation import build_surface
 from shellwave.timestepping import IMEXBDF2
+from walking_feedback import fit_speed, polar_distance   # benchmarks/: the same fit
 
 GAMMA, NU, KAPPA, EPS = 0.2, -0.01, 1e-4, 0.005   # MODEL.md §2
 SIGMA, T_END, WINDOW = 5.0, 200.0, (15.0, 30.0)
@@ -68,12 +69,8 @@ def front_speed(size: float, A_C: float, dt: float) -> tuple[float, int]:
         ts.step()
         arrival.update(ts.t, y.x.array[ic])
     X = V.tabulate_dof_coordinates()
-    R = float(np.linalg.norm(p0))
-    d = R * np.arccos(np.clip(X @ p0 / (np.linalg.norm(X, axis=1) * R), -1.0, 1.0))
-    a = arrival.crossing[: len(X)]
-    m = np.isfinite(a) & (d >= WINDOW[0]) & (d <= WINDOW[1])
-    k, _ = np.polyfit(d[m], a[m], 1)
-    return 1.0 / k, mesh.topology.index_map(2).size_global
+    fit = fit_speed(polar_distance(X, np.asarray(p0)), arrival.crossing[: len(X)], *WINDOW)
+    return fit["speed"], mesh.topology.index_map(2).size_global
 
 
 def main():

@@ -23,26 +23,33 @@ from shellwave.io import read_series
 WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 
 
+def polar_distance(X: np.ndarray, p0: np.ndarray) -> np.ndarray:
+    """R·θ from the origin p0 on the sphere |x| = |p0|."""
+    R = float(np.linalg.norm(p0))
+    return R * np.arccos(np.clip((X @ p0) / (np.linalg.norm(X, axis=1) * R), -1.0, 1.0))
+
+
+def fit_speed(d: np.ndarray, a: np.ndarray, lo: float, hi: float) -> dict | None:
+    """Least-squares front speed from arrival times a at distances d in [lo, hi]."""
+    m = np.isfinite(a) & (a >= 0) & (d >= lo) & (d <= hi)
+    if m.sum() < 10:
+        return None
+    k, t0 = np.polyfit(d[m], a[m], 1)
+    rms = float(np.sqrt(np.mean((a[m] - (k * d[m] + t0)) ** 2)))
+    return {"window": [lo, hi], "nodes": int(m.sum()), "speed": 1.0 / k, "t0": t0, "rms": rms}
+
+
 def front_speed(run: Path) -> dict:
     s = json.loads((run / "summary.json").read_text())
     p0 = np.asarray(s["chemistry"]["origin"], float)
     X, _, values = read_series(run / "arrival.h5", "arrival_crossing")
     a = values[-1].ravel()
-    R = float(np.linalg.norm(p0))
-    cos = (X @ p0) / (np.linalg.norm(X, axis=1) * R)
-    d = R * np.arccos(np.clip(cos, -1.0, 1.0))
+    d = polar_distance(X, p0)
     ok = np.isfinite(a) & (a >= 0)
     loco = s.get("locomotion") or {}  # a rigid-sphere run (fhn-sphere) has none
-    out = {"period": loco.get("period"), "firings": loco.get("firing_times"),
-           "reached": float(d[ok].max()) if ok.any() else 0.0, "fits": []}
-    for lo, hi in WINDOWS:
-        m = ok & (d >= lo) & (d <= hi)
-        if m.sum() < 10:
-            continue
-        k, t0 = np.polyfit(d[m], a[m], 1)
-        rms = float(np.sqrt(np.mean((a[m] - (k * d[m] + t0)) ** 2)))
-        out["fits"].append({"window": [lo, hi], "nodes": int(m.sum()), "speed": 1.0 / k, "t0": t0, "rms": rms})
-    return out
+    fits = [fit_speed(d, a, lo, hi) for lo, hi in WINDOWS]
+    return {"period": loco.get("period"), "firings": loco.get("firing_times"),
+            "reached": float(d[ok].max()) if ok.any() else 0.0, "fits": [f for f in fits if f]}
 
 
 def main():
