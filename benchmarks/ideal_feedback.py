@@ -10,7 +10,9 @@ measure J = exp(-A_C c) of the time derivative and the reaction enters:
 
     ∫ J (c_t + w) φ + γ² ∫ ∇c·∇φ = ∫ J c(1-c)(c-ν) φ,    ∫ J (w_t - ε(c - κ w)) ψ = 0,
 
-i.e. c_t = γ² e^{A_C c} Δ₀c + f(c): diffusion is faster where c is high. The front speed in the
+i.e. c_t = γ² e^{A_C c} Δ₀c + f(c): diffusion is faster where c is high. The forms are the
+library's FHN forms (shellwave.chemistry) written out with J, because SurfaceChemistry takes its
+metric from a displacement and this metric is not the metric of any displacement. The front speed in the
 reference frame (least-squares fit of the first 0.5-crossing time against R·θ for
 15 ≤ R·θ ≤ 30, benchmarks/walking_feedback.py's fit) is printed per mesh size and A_C; A_C = 0 is
 the rigid sphere (equal to `shellwave run fhn-sphere` with the same settings). Serial.
