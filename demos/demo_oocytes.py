@@ -44,7 +44,7 @@ from shellwave.io import read_series, write_csv
 # %%
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
 names = os.environ.get("SHELLWAVE_DEMO_SCENES", "starfish" if quick else "starfish,ascidian").split(",")
-if not names or not set(names) <= {"starfish", "ascidian"}:
+if not set(names) <= {"starfish", "ascidian"}:
     raise SystemExit(f"SHELLWAVE_DEMO_SCENES={','.join(names)}: allowed a comma list of starfish, ascidian")
 # quick: 0.9 of a crossing (on this coarse mesh the refocusing pulse shrinks below one
 # element at the south pole and the shell solve fails there: DIVERGED_MAX_IT, measured)

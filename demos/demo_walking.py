@@ -44,7 +44,7 @@ from shellwave.locomotion import WALKING_TABLE, walking_figure
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
 # quick: the sphere only (the prism's path is the same code; keeps make test in its budget)
 shapes = os.environ.get("SHELLWAVE_DEMO_SHAPES", "sphere" if quick else "sphere,prism").split(",")
-if not shapes or not set(shapes) <= {"sphere", "prism"}:
+if not set(shapes) <= {"sphere", "prism"}:
     raise SystemExit(f"SHELLWAVE_DEMO_SHAPES={','.join(shapes)}: allowed a comma list of sphere, prism")
 settings = {
     "sphere": ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"] if quick else [],
