@@ -1,7 +1,7 @@
 """The ``shellwave`` command line.
 
     shellwave run [SCENE|FILE] [--set section.key=value ...] [--out DIR] [-- PETSc options]
-    shellwave run --resume DIR
+    shellwave run --resume DIR [--set time.t_end=T]   (continue, or extend a finished run)
     shellwave scenes
     shellwave mesh KIND --size H [--order 2] [--R ...] -o meshes/NAME.msh
     shellwave verify [CASE ...] [--list] [--level test|full] [--json FILE] [--report DIR]
@@ -94,9 +94,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             from shellwave import scenes, simulation
             if args.resume:
-                if args.scene or args.overrides or args.out:
+                if args.scene or args.out:
                     raise InputError("--resume: give only the run folder (the scene is stored in its checkpoint)")
-                out = simulation.run(None, resume=args.resume, comm=comm)
+                out = simulation.run(None, resume=args.resume, comm=comm, extend=args.overrides or None)
             else:
                 scene = scenes.load(args.scene, args.overrides)
                 out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)

@@ -12,10 +12,14 @@ Output folder (besides what shellwave.simulation writes for rigid scenes):
                          wave direction (in units of ℓ), normal force / weight, contact patch
                          area, max penetration, stored energy, c at the origin; summary.json
                          "locomotion" has the measured wave period and the net step per pulse
-    checkpoint/          state of the last checkpoint (``shellwave run --resume DIR``)
+    checkpoint/          state of the last checkpoint (``shellwave run --resume DIR``); a
+                         finished run writes one at its end, so it can be extended
+                         (``--resume DIR --set time.t_end=T``; only the end time may change)
 
 A resumed run continues in the same folder and writes its fields to
-``fields-resume-NNNNNN.xdmf`` (nothing written before is replaced).
+``fields-resume-NNNNNN.xdmf`` and its summary to ``summary-resume-NNNNNN.json`` when
+summary.json exists (nothing written before is replaced; the csv files are rewritten with
+all rows, the earlier ones unchanged).
 """
 
 from __future__ import annotations
@@ -222,15 +226,41 @@ def _residual_plus_solve(cs: CoupledShell, comm) -> float:
 
 # -- the run -----------------------------------------------------------------------------------
 def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=MPI.COMM_WORLD,
-                base: Path = Path("results"), resume=None, stop_after: int | None = None) -> Path:
+                base: Path = Path("results"), resume=None, stop_after: int | None = None,
+                extend: list[str] | None = None) -> Path:
     """``stop_after``: leave the loop after that many steps, as an interrupted run would
-    (the checkpoint is kept, summary and csv files are not written)."""
+    (the checkpoint is kept, summary and csv files are not written). ``extend``: with
+    ``resume``, new ``time.t_end=…`` / ``time.crossings=…`` (a finished run goes on)."""
     with released_solvers() as hold:
-        return _run_coupled(scene, out, overwrite, comm, base, resume, stop_after, hold)
+        return _run_coupled(scene, out, overwrite, comm, base, resume, stop_after, hold, extend)
+
+
+EXTENDABLE = ("time.t_end", "time.crossings")
+
+
+def _extended(data: dict, extend: list[str] | None) -> dict:
+    """The checkpointed scene with a new end time; any other change would make the resumed
+    run a different run than the one checkpointed."""
+    if not extend:
+        return data
+    for item in extend:
+        key = item.split("=", 1)[0].strip()
+        if key not in EXTENDABLE:
+            raise InputError(f"--resume: --set {key} cannot change on resume (allowed: {', '.join(EXTENDABLE)})")
+    data = scenes_mod.apply_overrides(data, extend)
+    if data["time"].get("crossings", 0.0) and any(i.split("=", 1)[0].strip() == "time.t_end" for i in extend):
+        raise InputError("time.t_end: the run ends after time.crossings; set time.crossings, or time.crossings=0 too")
+    return data
+
+
+def _check_extends(meta: dict, t_end: float, nsteps: int) -> None:
+    if nsteps <= meta["step"]:
+        raise InputError(f"time.t_end: the checkpoint is at t={meta['t']:.6g} (step {meta['step']}), the run ends at "
+                         f"t={t_end:.6g}; extend it with --set time.t_end=T, T > {meta['t']:.6g}")
 
 
 def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, resume, stop_after: int | None,
-                 hold) -> Path:
+                 hold, extend: list[str] | None = None) -> Path:
     wall0 = time.perf_counter()
     PETSc.Log.begin()
     lu_count0 = PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]  # the log spans a process's runs
@@ -238,7 +268,9 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
     meta = data = None
     if resume is not None:
         meta, data = load_checkpoint(Path(resume), comm)
-        scene = scenes_mod.from_dict(meta["scene"])
+        scene = scenes_mod.from_dict(_extended(meta["scene"], extend))
+        if scene.time.crossings == 0:  # before the set-up: a finished run resumed as it is fails at once
+            _check_extends(meta, scene.time.t_end, max(1, round(scene.time.t_end / scene.time.dt)))
         outdir = Path(resume)
     else:
         outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
@@ -266,6 +298,8 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
     t_end = end_time(scene, dist, cs.chem.V)
     dt = scene.time.dt
     nsteps = max(1, round(t_end / dt))
+    if meta is not None:
+        _check_extends(meta, t_end, nsteps)
     arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)
     closed = surface.closed
     centre_ref = shape.box_centre(X_nodes, comm) if scene.mesh.file else np.zeros(3)  # built-ins: centred at 0
@@ -385,6 +419,10 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                 writer.close()
             raise SolverError(f"{e}; last good state (step {n - 1}) saved in {outdir}/checkpoint") from None
     loop_wall = time.perf_counter() - t_loop
+    if ck_every and nsteps % ck_every:  # a finished run can always be extended (--resume DIR --set time.t_end=T)
+        t1 = time.perf_counter()
+        save_checkpoint(outdir, cs, arrival, meta_now(nsteps), comm)
+        phases.add("checkpoint", time.perf_counter() - t1)
     unit = _residual_plus_solve(cs, comm)
 
     t1 = time.perf_counter()

@@ -77,14 +77,18 @@ def build_model(scene: Scene):
 
 
 def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
-        comm=MPI.COMM_WORLD, base: Path = Path("results"), resume: str | Path | None = None) -> Path:
+        comm=MPI.COMM_WORLD, base: Path = Path("results"), resume: str | Path | None = None,
+        extend: list[str] | None = None) -> Path:
     """Run ``scene``; returns the output folder (same on every rank).
+
+    ``resume``: continue the run in that folder from its checkpoint; ``extend``: overrides of
+    its end time (``time.t_end=…`` or ``time.crossings=…``), so a finished run goes on.
 
     A scene with a [shell] section runs the coupled driver (shellwave.coupled_run); without
     one the surface is rigid and no shell is built."""
     if resume is not None or scene.shell is not None:
         from shellwave.coupled_run import run_coupled
-        return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume)
+        return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume, extend=extend)
     with released_solvers() as hold:
         return _run_rigid(scene, out, overwrite, comm, base, hold)
 

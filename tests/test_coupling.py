@@ -80,13 +80,28 @@ def test_scene_leaves_out_unused_terms(comm):
     assert cs.shell.u_prev is not None  # viscosity > 0 in the scene: the viscous term is built
 
 
-def test_resume_equals_uninterrupted(starfish_run, comm):
-    """A resumed run refreshes the shell Jacobian, so its chord iterates differ from the
-    uninterrupted run's by the shell tolerance: with shell_rtol = 1e-5 the final max c differed
-    by 4.6e-9 (measured); with shell_rtol = 1e-10 both runs agree to round-off."""
+# A resumed run refreshes the shell Jacobian, so its chord iterates differ from the
+# uninterrupted run's by the shell tolerance: with shell_rtol = 1e-5 the final max c differed
+# by 4.6e-9 (measured); with shell_rtol = 1e-10 both runs agree to round-off.
+TIGHT = TINY + ["coupling.shell_rtol=1e-10"]
+
+
+@pytest.fixture(scope="module")
+def tight_run(starfish_run, comm):
     _, _, base = starfish_run
-    tight = TINY + ["coupling.shell_rtol=1e-10"]
-    full = run_coupled(scenes.load("starfish", tight), base / "full-tight", comm=comm)
+    return run_coupled(scenes.load("starfish", TIGHT), base / "full-tight", comm=comm)
+
+
+def _same_shape_rows(full, part):
+    ra = np.loadtxt(full / "shape.csv", delimiter=",", skiprows=1)
+    rb = np.loadtxt(part / "shape.csv", delimiter=",", skiprows=1)
+    assert ra.shape == rb.shape
+    assert np.max(np.abs(ra - rb)) < 1e-11, np.max(np.abs(ra - rb))
+
+
+def test_resume_equals_uninterrupted(starfish_run, tight_run, comm):
+    _, _, base = starfish_run
+    tight, full = TIGHT, tight_run
     ck = scenes.load("starfish", tight + ["time.checkpoint_every=2"])
     part = run_coupled(ck, base / "part", comm=comm, stop_after=4)   # "interrupted" after step 4
     meta = json.loads((part / "checkpoint" / "meta.json").read_text())
@@ -95,11 +110,27 @@ def test_resume_equals_uninterrupted(starfish_run, comm):
     a, b = _summary(full), _summary(part)
     assert b["resumed_from_step"] == 4 and (part / "fields-resume-000004.xdmf").exists()
     assert (part / "fields.xdmf").exists()                              # nothing replaced
-    ra = np.loadtxt(full / "shape.csv", delimiter=",", skiprows=1)
-    rb = np.loadtxt(part / "shape.csv", delimiter=",", skiprows=1)
-    assert ra.shape == rb.shape
-    assert np.max(np.abs(ra - rb)) < 1e-11, np.max(np.abs(ra - rb))
+    _same_shape_rows(full, part)
     assert abs(a["diagnostics"]["max_c_final"] - b["diagnostics"]["max_c_final"]) < 1e-12
+
+
+def test_finished_run_is_extended(starfish_run, tight_run, comm):
+    """A finished run keeps a final checkpoint (here 3 steps, checkpoint_every = 2: written at
+    the end, not by the period); --resume with a later t_end continues it to the uninterrupted
+    longer run. Resuming it unchanged, or changing anything but the end time, is refused."""
+    _, _, base = starfish_run
+    short = run_coupled(scenes.load("starfish", TIGHT + ["time.t_end=0.15", "time.checkpoint_every=2"]),
+                        base / "short", comm=comm)
+    assert json.loads((short / "checkpoint" / "meta.json").read_text())["step"] == 3
+    with pytest.raises(InputError, match="time.t_end: the checkpoint is at t=0.15 "):
+        run_coupled(None, comm=comm, resume=short)
+    with pytest.raises(InputError, match="shell.Y cannot change on resume"):
+        run_coupled(None, comm=comm, resume=short, extend=["time.t_end=0.3", "shell.Y=2"])
+    run_coupled(None, comm=comm, resume=short, extend=["time.t_end=0.3"])
+    b = json.loads((short / "summary-resume-000003.json").read_text())
+    assert b["steps"] == 6 and b["scene"]["time"]["t_end"] == 0.3
+    assert _summary(short)["steps"] == 3                                  # the first summary kept
+    _same_shape_rows(tight_run, short)
 
 
 def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
