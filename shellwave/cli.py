@@ -132,7 +132,20 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # a second Ctrl-C / SIGTERM: abort now, without a checkpoint
         print("shellwave: aborted (second interrupt); the last checkpoint, if any, is kept", file=sys.stderr)
         return 130
+    except PETSc.Error as e:  # the same, when the signal lands in a Python callback of a PETSc solve
+        if not _interrupted(e):
+            raise
+        print("shellwave: aborted (second interrupt); the last checkpoint, if any, is kept", file=sys.stderr)
+        return 130
     return 0
+
+
+def _interrupted(e: BaseException) -> bool:
+    while e is not None:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _mesh(args, comm) -> None:

@@ -154,3 +154,31 @@ def test_signal_stops_between_steps_and_resumes(tmp_path):
     r = run_cli("run", "--resume", str(out), np=2)
     assert r.returncode == 0, r.stderr
     assert json.loads((out / "summary.json").read_text())["steps"] == 40
+
+
+
+def test_second_signal_inside_a_petsc_callback_aborts_in_one_line(monkeypatch, capsys):
+    """A second Ctrl-C raises KeyboardInterrupt in its handler; landing in a Python callback of a
+    PETSc solve it reaches the CLI as a PETSc.Error (seen on a shell Jacobian: a traceback
+    ending in 'petsc4py.PETSc.Error: error code 101'). A real SNES callback raises it here."""
+    from petsc4py import PETSc
+
+    from shellwave import cli, simulation
+
+    def interrupted_run(*args, **kwargs):
+        snes = PETSc.SNES().create(PETSc.COMM_SELF)
+        x = PETSc.Vec().createSeq(1)
+
+        def residual(snes, x, f):
+            raise KeyboardInterrupt  # what the stop handler raises on a second signal
+        snes.setFunction(residual, x.duplicate())
+        try:
+            snes.solve(None, x)
+        finally:
+            snes.destroy()
+            x.destroy()
+
+    monkeypatch.setattr(simulation, "run", interrupted_run)
+    assert cli.main(["run", "starfish"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["shellwave: aborted (second interrupt); the last checkpoint, if any, is kept"], err
