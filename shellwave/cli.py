@@ -129,10 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         if comm.rank == 0:
             print(f"shellwave: error: {e}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:  # a second Ctrl-C / SIGTERM: abort now, without a checkpoint
-        print("shellwave: aborted (second interrupt); the last checkpoint, if any, is kept", file=sys.stderr)
-        return 130
-    except PETSc.Error as e:  # the same, when the signal lands in a Python callback of a PETSc solve
+    # a second Ctrl-C / SIGTERM: abort now, without a checkpoint (inside a Python callback of a
+    # PETSc solve the KeyboardInterrupt arrives as the cause of a PETSc.Error)
+    except (KeyboardInterrupt, PETSc.Error) as e:
         if not _interrupted(e):
             raise
         print("shellwave: aborted (second interrupt); the last checkpoint, if any, is kept", file=sys.stderr)

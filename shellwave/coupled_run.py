@@ -243,12 +243,12 @@ def _extended(data: dict, extend: list[str] | None) -> dict:
     run a different run than the one checkpointed."""
     if not extend:
         return data
-    for item in extend:
-        key = item.split("=", 1)[0].strip()
+    keys = [item.split("=", 1)[0].strip() for item in extend]
+    for key in keys:
         if key not in EXTENDABLE:
             raise InputError(f"--resume: --set {key} cannot change on resume (allowed: {', '.join(EXTENDABLE)})")
     data = scenes_mod.apply_overrides(data, extend)
-    if data["time"].get("crossings", 0.0) and any(i.split("=", 1)[0].strip() == "time.t_end" for i in extend):
+    if data["time"].get("crossings", 0.0) and "time.t_end" in keys:
         raise InputError("time.t_end: the run ends after time.crossings; set time.crossings, or time.crossings=0 too")
     return data
 
