@@ -298,7 +298,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
     t_end = end_time(scene, dist, cs.chem.V)
     dt = scene.time.dt
     nsteps = max(1, round(t_end / dt))
-    if meta is not None:
+    if meta is not None and scene.time.crossings:  # t_end scenes were checked before the set-up
         _check_extends(meta, t_end, nsteps)
     arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)
     closed = surface.closed

@@ -156,7 +156,6 @@ def test_signal_stops_between_steps_and_resumes(tmp_path):
     assert json.loads((out / "summary.json").read_text())["steps"] == 40
 
 
-
 def test_second_signal_inside_a_petsc_callback_aborts_in_one_line(monkeypatch, capsys):
     """A second Ctrl-C raises KeyboardInterrupt in its handler; landing in a Python callback of a
     PETSc solve it reaches the CLI as a PETSc.Error (seen on a shell Jacobian: a traceback

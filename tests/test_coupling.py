@@ -101,8 +101,8 @@ def _same_shape_rows(full, part):
 
 def test_resume_equals_uninterrupted(starfish_run, tight_run, comm):
     _, _, base = starfish_run
-    tight, full = TIGHT, tight_run
-    ck = scenes.load("starfish", tight + ["time.checkpoint_every=2"])
+    full = tight_run
+    ck = scenes.load("starfish", TIGHT + ["time.checkpoint_every=2"])
     part = run_coupled(ck, base / "part", comm=comm, stop_after=4)   # "interrupted" after step 4
     meta = json.loads((part / "checkpoint" / "meta.json").read_text())
     assert meta["step"] == 4 and not (part / "summary.json").exists()
