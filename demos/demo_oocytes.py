@@ -105,19 +105,24 @@ if comm.rank == 0:
         nb = kymo.shape[1] - 1
         theta = (np.arange(nb) + 0.5) * np.pi / nb
         t, th_peak, r_peak = peak_track(kymo, theta, scene.length)
+        s = json.loads((out / "summary.json").read_text())
+        # a kymograph row is a meridian only while the shape is axisymmetric (the ascidian buckles
+        # at t ≈ 1.2): the fits stop there
+        lost = s["diagnostics"]["axisymmetry_lost"]
+        t_sym = lost["t"] if lost else np.inf
         # the window in θ, before the refocusing (there the antipodal focus, not the front, is
         # the largest r_H: e.g. t = 3.1, θ = 0.63π at size 0.1)
-        sel = (th_peak > fit_window[0]) & (th_peak < fit_window[1]) & (t < 0.85 * t.max())
+        sel = (th_peak > fit_window[0]) & (th_peak < fit_window[1]) & (t < min(0.85 * t.max(), t_sym))
         speed, r2 = fit_speed(t[sel], scene.length * th_peak[sel]) if sel.sum() >= 3 else (float("nan"),) * 2
-        near = (th_peak < fit_window[0]) & (t < 0.5 * t.max())
+        near = (th_peak < fit_window[0]) & (t < min(0.5 * t.max(), t_sym))
         speed_near = fit_speed(t[near], scene.length * th_peak[near])[0] if near.sum() >= 3 else float("nan")
-        shape_csv = np.loadtxt(out / "shape.csv", delimiter=",", skiprows=1)
-        s = json.loads((out / "summary.json").read_text())
         rows.append([name, speed, r2, speed_near, scene.chemistry.gamma, s["diagnostics"]["volume_rel_error_max"],
-                     s["diagnostics"]["rotational_asymmetry_max"], s["wall_time"]["total"]])
+                     s["diagnostics"]["rotational_asymmetry_max"], t_sym, s["wall_time"]["total"]])
         im = ax.pcolormesh(theta / np.pi, t, kymo[:, 1:], shading="auto", cmap="viridis",
                            vmin=np.percentile(kymo[:, 1:], 2), vmax=np.percentile(kymo[:, 1:], 98))
         ax.plot(th_peak / np.pi, t, "w.", ms=3, label="r_H peak")
+        if np.isfinite(t_sym):
+            ax.axhline(t_sym, color="r", ls="--", lw=1, label="axisymmetry lost")
         ax.set_xlabel("reference polar angle θ/π (from the wave origin)")
         ax.set_ylabel("t")
         ax.set_title(f"{name}: radius of mean curvature r_H/R")
@@ -143,8 +148,11 @@ if comm.rank == 0:
     fig.savefig(outdir / "outlines.png", dpi=130)
 
     write_csv(MPI.COMM_SELF, outdir / "speeds.csv", ["scene", "peak_speed_mid", "fit_r2", "peak_speed_near_origin", "gamma",
-                                                     "volume_rel_error_max", "rotational_asymmetry_max", "wall_s"], rows)
+                                                     "volume_rel_error_max", "rotational_asymmetry_max",
+                                                     "axisymmetric_until", "wall_s"], rows)
     for r in rows:
         print(f"{r[0]}: r_H peak speed {r[1]:.4g} (R² {r[2]:.4f}) away from the poles, {r[3]:.4g} near the origin "
-              f"(γ = {r[4]}); max |V/V̄ - 1| = {r[5]:.2e}; max asymmetry {r[6]:.2e}; wall {r[7]:.0f} s")
+              f"(γ = {r[4]}); max |V/V̄ - 1| = {r[5]:.2e}; max asymmetry {r[6]:.2e}"
+              + (f" (axisymmetric until t = {r[7]:.3g}; fits stop there)" if np.isfinite(r[7]) else "")
+              + f"; wall {r[8]:.0f} s")
     print(f"wrote {outdir}/kymographs.png, outlines.png, speeds.csv")

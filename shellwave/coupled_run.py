@@ -5,7 +5,9 @@ Output folder (besides what shellwave.simulation writes for rigid scenes):
     fields.xdmf          c (and v/w, u if asked) at output times; u is the shell's equilibrium
                          for the written c (open in ParaView, "Warp By Vector" with u)
     shape.csv            per output time: total c, volume error, centroid, max |u|, deviation
-                         from rotational symmetry about the origin axis
+                         from rotational symmetry about the origin axis (summary.json
+                         "diagnostics" → "axisymmetry_lost": when it first exceeds
+                         shape.ASYMMETRY_LIMIT, logged as a warning; shells on the ground: not watched)
     kymograph.csv        per output time: radius of mean curvature per reference polar-angle bin
                          (closed surfaces; the paper's Fig. 1c)
     locomotion.csv       scenes with a [ground]: per step centroid, distance walked along the
@@ -335,6 +337,12 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
 
     # the smallest signed area ratio seen at the output steps (< 0: an element folds; see KoiterShell.area_ratio)
     area_min = dict(meta["area_min"]) if meta is not None and "area_min" in meta else {"ratio": np.inf, "t": None, "X": None}
+    # when the shape first stops being a surface of revolution about the origin's axis; watched
+    # only where the reference shape is one (a sphere, not a cube) and no ground breaks it
+    watch_symmetry = closed and cs.shell.opt.ground is None and shape.symmetry_lost(
+        shape.axisymmetric_profile(X_nodes, X_nodes, p0, nbins=nbins, comm=comm, centre_ref=centre_ref),
+        limit=0.1 * shape.ASYMMETRY_LIMIT) is None
+    sym_lost = (meta.get("symmetry_lost") if meta is not None else None) or {}
 
     def output(n: int, t: float) -> None:
         t1 = time.perf_counter()
@@ -349,6 +357,12 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
             cen = shape.centroid(x, comm)
             prof = shape.axisymmetric_profile(X, x, p0, nbins=nbins, comm=comm, centre_ref=centre_ref) if closed else None
             spread = float(np.nanmax(prof["r_spread"])) if prof is not None else float("nan")
+            lost = shape.symmetry_lost(prof) if watch_symmetry and not sym_lost else None
+            if lost:
+                sym_lost.update(t=t, deviation=lost[0], theta=lost[1])
+                log.warning("t=%.6g: the shape is no longer axisymmetric about the origin's axis (a node %.3g × "
+                            "the reference radius off the meridian profile at θ=%.3g rad); kymograph.csv from here "
+                            "averages different meridians", t, lost[0], lost[1])
             shape_rows.append([t, cs.chem.total(), vol, *cen.tolist(), umax, spread])
             if prof is not None and surface.kind in ("sphere", "ellipsoid"):
                 kymo_rows.append([t, *shape.mean_curvature_radius(prof["rho"], prof["z"]).tolist()])
@@ -361,7 +375,8 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
 
     def meta_now(n: int) -> dict:
         return {"scene": scene.as_dict(), "step": n, "rows": rows, "shape_rows": shape_rows, "kymo_rows": kymo_rows,
-                "loco_rows": tracker.rows if tracker else [], "area_min": area_min}
+                "loco_rows": tracker.rows if tracker else [], "area_min": area_min,
+                "symmetry_lost": sym_lost}
 
     tracker = None
     if cs.shell.opt.ground is not None:
@@ -469,6 +484,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                       "total": time.perf_counter() - wall0},
         "diagnostics": {"max_c_final": rows[-1][1], "volume_rel_error_max": max((abs(v) for v in vols), default=None),
                         "rotational_asymmetry_max": max((r[7] for r in shape_rows if np.isfinite(r[7])), default=None),
+                        "axisymmetry_lost": sym_lost or None,
                         "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if kymo_rows else [])
                         + (["locomotion.csv"] if tracker else [])},
         "locomotion": tracker.summary() if tracker else None,

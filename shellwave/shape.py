@@ -94,6 +94,20 @@ def axisymmetric_profile(X: np.ndarray, x: np.ndarray, p0, *, nbins: int, comm=M
     return {"theta": centres, "rho": rho_m, "z": z_m, "r": r_m, "r_spread": dmax / ell, "count": cnt}
 
 
+# A node farther than this (relative to the reference size) from the profile at its θ: the
+# shape is not a surface of revolution any more, and a meridian profile (kymograph) of it is
+# a bin average of different meridians. The coupled starfish stays below 0.006 until it
+# refocuses (0.033), the ascidian below 0.013 until it buckles (README "Coupled runs").
+ASYMMETRY_LIMIT = 0.05
+
+
+def symmetry_lost(profile: dict, limit: float = ASYMMETRY_LIMIT) -> tuple[float, float] | None:
+    """(largest r_spread, its bin's θ) of an ``axisymmetric_profile`` when it exceeds ``limit``, else None."""
+    spread = np.nan_to_num(profile["r_spread"], nan=0.0)
+    k = int(np.argmax(spread))
+    return (float(spread[k]), float(profile["theta"][k])) if spread[k] > limit else None
+
+
 def mean_curvature_radius(rho: np.ndarray, z: np.ndarray, window: int = 7) -> np.ndarray:
     """r_H = 1/H of the surface of revolution through the profile points (ρ_i, z_i), ordered
     from the origin's pole to the opposite one; derivatives by Savitzky–Golay (cubic) in the

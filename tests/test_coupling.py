@@ -47,6 +47,7 @@ def test_run_outputs_and_terms(starfish_run):
     assert s["steps"] == 6 and s["shell"]["step_cuts"] == 0
     # the volume penalty holds V at V̄ (μ_V = 24 Yh/R⁴) to a fraction of a percent here
     assert 0 < s["diagnostics"]["volume_rel_error_max"] < 5e-3
+    assert s["diagnostics"]["rotational_asymmetry_max"] < 0.02 and s["diagnostics"]["axisymmetry_lost"] is None
     for k in ("loop_chemistry", "loop_shell_residual", "loop_shell_jacobian", "loop_shell_solve", "output"):
         assert s["wall_time"][k] >= 0
     import h5py

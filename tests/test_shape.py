@@ -30,3 +30,20 @@ def test_profile_of_the_undeformed_sphere(sphere_p2, comm):
     p2 = shape.axisymmetric_profile(X, x + np.array([0.3, -0.1, 0.2]), np.array([0, 0, 1.0]), nbins=16, comm=comm,
                                     centre_ref=np.zeros(3))
     assert np.allclose(p2["rho"], p["rho"]) and np.allclose(p2["z"], p["z"])
+
+
+@pytest.mark.parallel
+def test_symmetry_lost_only_for_a_non_axisymmetric_shape(sphere_p2, comm):
+    from dolfinx import fem
+    V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 2, (3,)))
+    X, _ = shape.owned_nodes(V)
+    p0, kw = np.array([0, 0, 1.0]), {"nbins": 16, "comm": comm, "centre_ref": np.zeros(3)}
+    th, ph = np.arccos(np.clip(X[:, 2], -1, 1)), np.arctan2(X[:, 1], X[:, 0])
+    # axisymmetric: a radial bulge around the equator and a stretch along the axis
+    x_sym = X * (1 + 0.2 * np.sin(th) ** 8)[:, None] * np.array([1, 1, 1.3])
+    assert shape.symmetry_lost(shape.axisymmetric_profile(X, x_sym, p0, **kw)) is None
+    # three dents below the equator (θ ≈ 2): a node 0.1 R off its meridian profile there
+    dent = 0.1 * np.exp(-((th - 2.0) / 0.3) ** 2) * np.cos(3 * ph)
+    lost = shape.symmetry_lost(shape.axisymmetric_profile(X, X * (1 + dent)[:, None], p0, **kw))
+    assert lost is not None
+    assert 0.07 < lost[0] < 0.12 and abs(lost[1] - 2.0) < 0.2
