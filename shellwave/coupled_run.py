@@ -7,7 +7,9 @@ Output folder (besides what shellwave.simulation writes for rigid scenes):
     shape.csv            per output time: total c, volume error, centroid, max |u|, deviation
                          from rotational symmetry about the origin axis (summary.json
                          "diagnostics" → "axisymmetry_lost": when it first exceeds
-                         shape.ASYMMETRY_LIMIT, logged as a warning; shells on the ground: not watched)
+                         shape.ASYMMETRY_LIMIT, logged as a warning; watched only where the
+                         reference shape is a surface of revolution about that axis and
+                         there is no ground)
     kymograph.csv        per output time: radius of mean curvature per reference polar-angle bin
                          (closed surfaces; the paper's Fig. 1c)
     locomotion.csv       scenes with a [ground]: per step centroid, distance walked along the
