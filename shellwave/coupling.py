@@ -123,6 +123,13 @@ class CoupledShell:
         kw = dict(chem_kwargs or {})
         sopt = shell_options or ShellOptions()
         ground = {"snes_linesearch_type": "bt"} if sopt.ground is not None else {}  # on the energy: see KoiterShell
+        # Newton's attempts backtrack on ‖F‖ (the chord's take plain steps: a line search needs a
+        # true Newton direction). Measured on prism-edge at 5670 cells: plain Newton from the
+        # predictor failed (DIVERGED_MAX_IT after 30) at t = 0.1 and 0.12 and at 0.12 the
+        # relaxation had to take over; backtracking, no Newton solve failed up to t = 0.5.
+        user_ls = "snes_linesearch_type" in sopt.petsc_options or \
+            PETSc.Options().hasName(sopt.prefix + "snes_linesearch_type")
+        self._newton_ls = None if user_ls or ground else "bt"
         sopt.petsc_options = {**CHORD, **ground, "snes_rtol": self.opt.shell_rtol,
                               "snes_atol": self.opt.shell_atol * material.Y * material.h * length,
                               **sopt.petsc_options}
@@ -298,11 +305,17 @@ class CoupledShell:
                 sh.u_prev.x.array[:] = u_start
             self._chord_slow = None
             sh.snes.setConvergenceTest(self._chord_test if how == "chord" else "default")
+            newton_ls = self._newton_ls if how.startswith("newton") else None
+            if newton_ls:
+                ls = sh.snes.getLineSearch()
+                plain, _ = ls.getType(), ls.setType(newton_ls)
             try:
                 its = sh.solve(raise_on_failure=False)
             finally:
                 sh.snes.setConvergenceTest("default")
                 sh.reuse_jacobian = True
+                if newton_ls:
+                    ls.setType(plain)
             reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
             log.debug("shell %s at t=%.4g: %d iterations, %s", how, self.t, sh.snes.getIterationNumber(), reason)
             if how == "fresh":

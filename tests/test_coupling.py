@@ -151,15 +151,19 @@ def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
 
 
 def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
-    """The same stiff first step with no step cuts allowed: Newton fails, the overdamped
-    relaxation at the frozen chemistry carries the shell to equilibrium (measured: 7
-    pseudo-steps); without it this run stops (test above, relax_steps = 0)."""
+    """The same stiff first step with no step cuts allowed. With plain Newton steps (the scene
+    asks for them) Newton fails and the overdamped relaxation at the frozen chemistry carries
+    the shell to equilibrium (measured: 7 pseudo-steps); without it this run stops (test above,
+    relax_steps = 0). Newton's default backtracking converges on the same step by itself."""
     _, _, base = starfish_run
-    scene = scenes.load("starfish", TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.15",
-                                            "coupling.max_cuts=0"])
-    s = _summary(run_coupled(scene, base / "relax", comm=comm))
+    stiff = TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.15", "coupling.max_cuts=0"]
+    s = _summary(run_coupled(scenes.load("starfish", stiff + ["petsc.shell_snes_linesearch_type=basic"]),
+                             base / "relax", comm=comm))
     assert s["shell"]["relaxations"] >= 1 and s["shell"]["relaxation_steps"] >= s["shell"]["relaxations"]
     assert s["shell"]["step_cuts"] == 0
+    assert np.isfinite(s["diagnostics"]["max_c_final"])
+    s = _summary(run_coupled(scenes.load("starfish", stiff), base / "backtrack", comm=comm))
+    assert s["shell"]["relaxations"] == 0 and s["shell"]["step_cuts"] == 0
     assert np.isfinite(s["diagnostics"]["max_c_final"])
 
 
