@@ -9,13 +9,15 @@
 # %% [markdown]
 # # Curvature inversion buckles the sphere (SI of Miller, Stoop & Dunkel 2018)
 #
-# With a large A_I the rest curvature b̄ = (1 - A_I c) b̄₀ is inverted where the wave is
-# (1 - A_I c ≤ -10 where c ≥ 11/A_I). The shell cannot follow smoothly and buckles into a
-# pattern with a discrete symmetry around the wave axis; a tiny bump field (1e-4 R) breaks
-# the mesh's near-symmetry so the instability can pick its mode. We measure
+# With a large A_I the rest curvature b̄ = (1 - A_I c) b̄₀ is inverted where the wave is:
+# A_I = 40 gives 1 - A_I c ≤ -10 on the travelling ring (c ≈ 0.3–0.45 there). The ring
+# cannot take that curvature without stretching and buckles into a pattern with a discrete
+# symmetry around the wave axis; a tiny bump field (1e-4 R) breaks the mesh's
+# near-symmetry so the instability can pick its mode. We measure
 #
-# * the pattern: angular Fourier modes of the radial displacement on the ring of the largest
-#   non-axisymmetric deformation (dominant mode number m),
+# * the pattern: at each output, the azimuthal Fourier modes of the radial displacement on
+#   rings of the reference sphere; the ring with the largest non-axisymmetric amplitude
+#   gives the dominant mode number m (and the buckle wavelength 2πR sin θ / m),
 # * how much the wave changes: the arrival time at the equator and the antipode compared
 #   with the same wave on a rigid sphere (run with the same chemistry, no shell).
 #
@@ -34,10 +36,9 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave import scenes, simulation
+from shellwave import scenes, shape, simulation
 from shellwave.coupled_run import run_coupled
 from shellwave.io import read_series
-from shellwave.verify.arrival import angular_modes
 
 # %% [markdown]
 # ## Parameters
@@ -60,6 +61,8 @@ rigid_out = simulation.run(scenes.from_dict(rigid), outdir / "rigid", overwrite=
 
 # %% [markdown]
 # ## Pattern and wave speed (rank 0)
+# A mode counts as the pattern where it stands out: at least 10× the bump field and twice
+# the next mode on its ring.
 
 # %%
 if comm.rank == 0:
@@ -67,22 +70,20 @@ if comm.rank == 0:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    s = json.loads((out / "summary.json").read_text())
+    p0 = np.asarray(s["chemistry"]["origin"], float)
     X, times, U = read_series(out / "fields.h5", "u")
-    r0 = np.linalg.norm(X, axis=1)
-    theta = np.arccos(np.clip(X[:, 2] / r0, -1, 1))
-    phi = np.arctan2(X[:, 1], X[:, 0])
-    best = (0.0, None, None, None)
-    for i, u in enumerate(U):
-        ur = np.einsum("ij,ij->i", u, X / r0[:, None])         # radial displacement
-        for th in np.linspace(0.15, 0.85, 15) * np.pi:           # rings of the reference sphere
-            sel = np.abs(theta - th) < 0.5 * scene.mesh.size
-            if sel.sum() < 24:
-                continue
-            c = angular_modes(phi[sel], ur[sel], mmax=12)
-            if c[1:].max() > best[0]:
-                best = (float(c[1:].max()), i, th, c)
-    amp, i_best, th_best, c_best = best
-    m_dom = int(np.argmax(c_best[1:]) + 1) if c_best is not None else -1
+    rows = []   # per output: t, ring θ, dominant m, |c_m|, next |c|, wavelength
+    for t, u in zip(times, U):
+        rings = shape.azimuthal_pattern(X, X + u, p0, width=0.5 * scene.mesh.size)
+        ring = max(rings, key=lambda r: r["modes"][1:].max())
+        c = ring["modes"][1:]
+        m = ring["dominant"]
+        rows.append([t, ring["theta"], m, c[m - 1], np.sort(c)[-2], 2 * np.pi * np.sin(ring["theta"]) / m])
+    rows = np.array(rows)
+    bump = scene.shell.perturbation
+    clear = (rows[:, 3] >= 10 * bump) & (rows[:, 3] >= 2 * rows[:, 4])
+    k_best = int(np.argmax(np.where(clear, rows[:, 3], -1.0))) if clear.any() else int(np.argmax(rows[:, 3]))
 
     def arrival_at(out_dir, name, angle):
         Xa, _, T = read_series(out_dir / "arrival.h5", name)
@@ -91,35 +92,53 @@ if comm.rank == 0:
         t = T[-1][sel, 0]
         return float(np.mean(t[t >= 0])) if np.any(t >= 0) else float("nan")
 
-    rows = []
+    arrivals = []
     for label, ang in (("equator", np.pi / 2), ("antipode region", 0.9 * np.pi)):
         tb, tr = arrival_at(out, "arrival_crossing", ang), arrival_at(rigid_out, "arrival_crossing", ang)
-        rows.append((label, tb, tr, tb / tr - 1))
-    s = json.loads((out / "summary.json").read_text())
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    if c_best is not None:
-        ax[0].bar(np.arange(1, 13), c_best[1:])
-        ax[0].set_title(f"radial displacement modes at θ={th_best / np.pi:.2f}π, t={times[i_best]:.2f}")
-        ax[0].set_xlabel("azimuthal mode m")
-        ur = np.einsum("ij,ij->i", U[i_best], X / r0[:, None])
-        sel = np.abs(theta - th_best) < 0.5 * scene.mesh.size
-        o = np.argsort(phi[sel])
-        ax[1].plot(phi[sel][o], ur[sel][o], ".-")
-        ax[1].set_xlabel("azimuth φ")
-        ax[1].set_ylabel("u_r")
-        ax[1].set_title(f"dominant m = {m_dom}")
+        arrivals.append((label, tb, tr, tb / tr - 1))
+
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    ax[0].plot(rows[~clear, 0], rows[~clear, 2], ".", color="0.7", label="no clear mode")
+    sc = ax[0].scatter(rows[clear, 0], rows[clear, 2], c=np.log10(rows[clear, 3]), s=40, cmap="viridis",
+                       label="clear mode")
+    fig.colorbar(sc, ax=ax[0], label="log10 |c_m| / R")
+    ax[0].set_xlabel("t")
+    ax[0].set_ylabel("dominant azimuthal mode m")
+    ax[0].set_title("buckling pattern on the ring of largest |c_m|")
+    ax[0].legend(fontsize=8)
+    ax[1].plot(rows[:, 0], rows[:, 1] / np.pi, "b.-", label="ring θ/π")
+    ax[1].plot(rows[clear, 0], rows[clear, 5], "ro", label="wavelength 2π sin θ/m (R), clear modes")
+    ax[1].set_xlabel("t")
+    ax[1].legend()
+    t_b, th_b = rows[k_best, 0], rows[k_best, 1]
+    u_b = U[times.index(t_b)]
+    r0 = np.linalg.norm(X, axis=1)
+    theta = np.arccos(np.clip(X @ (p0 / np.linalg.norm(p0)) / r0, -1, 1))
+    ur = np.einsum("ij,ij->i", u_b - u_b.mean(axis=0), X / r0[:, None])
+    sel = np.abs(theta - th_b) < 0.5 * scene.mesh.size
+    phi = np.arctan2(X[sel, 1], X[sel, 0])
+    o = np.argsort(phi)
+    ax[2].plot(phi[o], ur[sel][o], ".-")
+    ax[2].set_xlabel("azimuth φ")
+    ax[2].set_ylabel("radial displacement u_r (R)")
+    ax[2].set_title(f"t = {t_b:.2f}, ring θ = {th_b / np.pi:.2f}π: m = {int(rows[k_best, 2])}")
     fig.tight_layout()
     fig.savefig(outdir / "buckling_modes.png", dpi=130)
+    np.savetxt(outdir / "buckling_pattern.csv", np.column_stack([rows, clear]), delimiter=",",
+               header="t,ring_theta,dominant_m,amplitude,next_amplitude,wavelength,clear", comments="")
     with open(outdir / "buckling.csv", "w") as fh:
         fh.write("quantity,value\n")
-        fh.write(f"dominant_mode,{m_dom}\nmode_amplitude,{amp}\nring_theta,{th_best}\n")
-        fh.write(f"time,{times[i_best] if i_best is not None else float('nan')}\n")
-        fh.write(f"step_cuts,{s['shell']['step_cuts']}\n")
-        for label, tb, tr, rel in rows:
-            fh.write(f"arrival_{label.replace(' ', '_')}_coupled,{tb}\narrival_{label.replace(' ', '_')}_rigid,{tr}\n")
-            fh.write(f"arrival_{label.replace(' ', '_')}_relative_change,{rel}\n")
-    print(f"buckling: dominant azimuthal mode m = {m_dom} (|c_m| = {amp:.3g} R at θ = {th_best / np.pi:.2f}π, "
-          f"t = {times[i_best]:.2f}); step cuts {s['shell']['step_cuts']}")
-    for label, tb, tr, rel in rows:
+        fh.write(f"dominant_mode,{int(rows[k_best, 2])}\nmode_amplitude,{rows[k_best, 3]}\n")
+        fh.write(f"ring_theta,{th_b}\ntime,{t_b}\nclear_outputs,{int(clear.sum())}\n")
+        fh.write(f"step_cuts,{s['shell']['step_cuts']}\nrelaxations,{s['shell']['relaxations']}\n")
+        for label, tb, tr, rel in arrivals:
+            key = label.replace(" ", "_")
+            fh.write(f"arrival_{key}_coupled,{tb}\narrival_{key}_rigid,{tr}\narrival_{key}_relative_change,{rel}\n")
+    seq = " ".join(f"{int(m)}@{t:.2f}" for t, m in zip(rows[clear, 0], rows[clear, 2]))
+    print(f"buckling: {int(clear.sum())} of {len(rows)} outputs show a clear azimuthal mode; largest: m = "
+          f"{int(rows[k_best, 2])} (|c_m| = {rows[k_best, 3]:.3g} R at θ = {th_b / np.pi:.2f}π, t = {t_b:.2f}); "
+          f"step cuts {s['shell']['step_cuts']}, relaxations {s['shell']['relaxations']}")
+    print(f"  clear modes m@t: {seq or 'none'}")
+    for label, tb, tr, rel in arrivals:
         print(f"  arrival at the {label}: {tb:.4f} coupled vs {tr:.4f} rigid ({100 * rel:+.2f} %)")
-    print(f"wrote {outdir}/buckling_modes.png, buckling.csv")
+    print(f"wrote {outdir}/buckling_modes.png, buckling_pattern.csv, buckling.csv")

@@ -149,7 +149,7 @@ class CoupledShell:
         self.times = StepTimes()
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
                       "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0,
-                      "slow_chords": 0}
+                      "slow_chords": 0, "unsynced_outputs": 0}
         self._refresh = True
         self._skip_fresh = self._fresh_backoff = 0
         self._skip_predict = self._predict_backoff = 0
@@ -660,14 +660,25 @@ class CoupledShell:
             return
         keep = (self.shell.u.x.array.copy(), self.u_old.copy(),
                 None if self.shell.u_prev is None else self.shell.u_prev.x.array.copy())
-        self.equilibrate(self.chem.c.x.array, predict=False)
-        try:
-            yield
-        finally:
+
+        def put_back():
             self.shell.u.x.array[:] = keep[0]
             self.u_old[:] = keep[1]
             if keep[2] is not None:
                 self.shell.u_prev.x.array[:] = keep[2]
+        try:
+            self.equilibrate(self.chem.c.x.array, predict=False)
+        except SolverError as e:
+            # the step itself converged; losing the run to its output would be worse (measured:
+            # the buckling sphere at size 0.1 stopped at t = 3 on this solve alone)
+            put_back()
+            self.stats["unsynced_outputs"] += 1
+            log.warning("t=%.6g: the shell equilibrium of the written c failed (%s); the written u is the "
+                        "step's own (the equilibrium of its midpoint concentration)", self.t, e)
+        try:
+            yield
+        finally:
+            put_back()
 
     def phase_times(self, comm=MPI.COMM_WORLD) -> dict[str, float]:
         return {k: comm.allreduce(v, op=MPI.MAX) for k, v in self.times.t.items()}

@@ -407,9 +407,9 @@ for _kind, _mesh, _origins in (
             _FACETED, mesh=_mesh, chemistry={"origin": _pt})
 
 BUILTIN["buckling"] = _scene(
-    "buckling", "SI: strong curvature inversion (A_I = 11: 1 - A_I c = -10 at the pulse peak c = 1) buckles the "
-    "sphere behind the wave; symmetry broken by a 1e-4 R bump field", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 11.0, "mu_V": 24.0, "perturbation": 1e-4,
+    "buckling", "SI: strong curvature inversion (A_I = 40: 1 - A_I c <= -10 on the travelling ring, c = 0.3-0.45) "
+    "buckles the ring into an m-fold pattern; symmetry broken by a 1e-4 R bump field", _OOCYTE,
+    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 40.0, "mu_V": 24.0, "perturbation": 1e-4,
            "viscosity": 1e-2},
     coupling={"start_steps": 16})
 

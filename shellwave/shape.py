@@ -130,3 +130,35 @@ def mean_curvature_radius(rho: np.ndarray, z: np.ndarray, window: int = 7) -> np
     with np.errstate(divide="ignore"):
         rH = np.interp(s, su, 1.0 / H)
     return rH
+
+
+def azimuthal_pattern(X: np.ndarray, x: np.ndarray, p0, *, width: float, mmax: int = 12,
+                      thetas: np.ndarray | None = None, centre_ref=None) -> list[dict]:
+    """Azimuthal Fourier modes of the radial displacement on rings of the reference surface
+    about the axis through its centre and p₀ (serial: all nodes on one rank).
+
+    The mean displacement is removed first (a translation along the axis is m = 0, a
+    sideways one would read as m = 1). A ring takes the nodes within ``width`` of its
+    reference polar angle θ and at most (its node count)/3 modes, so a sparse ring cannot
+    alias a short wave into a long one. Returns per ring θ, nodes, |c_0| … |c_M|
+    (least-squares amplitudes) and the dominant m ≥ 1."""
+    from shellwave.verify.arrival import angular_modes
+
+    c_ref = np.zeros(3) if centre_ref is None else np.asarray(centre_ref, float)
+    e, e1, e2 = polar_frame(p0, c_ref)
+    Xr = X - c_ref
+    r0 = np.linalg.norm(Xr, axis=1)
+    theta = np.arccos(np.clip((Xr @ e) / r0, -1.0, 1.0))
+    phi = np.arctan2(Xr @ e2, Xr @ e1)
+    u = (x - X) - (x - X).mean(axis=0)
+    ur = np.einsum("ij,ij->i", u, Xr / r0[:, None])
+    rings = []
+    for th in (np.linspace(0.05, 0.95, 37) * np.pi if thetas is None else thetas):
+        sel = np.abs(theta - th) < width
+        m = min(mmax, int(sel.sum()) // 3)
+        if m < 2:
+            continue
+        c = angular_modes(phi[sel], ur[sel], m)
+        rings.append({"theta": float(th), "nodes": int(sel.sum()), "modes": c,
+                      "dominant": int(np.argmax(c[1:]) + 1)})
+    return rings

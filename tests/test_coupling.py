@@ -327,3 +327,30 @@ def test_conservative_wave_form_is_validated():
         scenes.load("starfish", TINY + ["coupling.wave_form=conservative", "coupling.mode=insensitive"])
     with pytest.raises(InputError, match="coupling.wave_form: 'conservative' is for the telegraph"):
         scenes.load("walking-sphere", ["coupling.wave_form=conservative"])
+
+
+def test_failed_output_solve_keeps_the_run(starfish_run, comm, monkeypatch, caplog):
+    """Strang's extra solve for the written u (the equilibrium of the written c) may fail where
+    the step converged: the output then carries the step's u (logged, counted), the state is
+    unchanged, and the run goes on."""
+    scene, _, _ = starfish_run
+    cs = build_coupled(scene, build_surface(scene, comm))
+    cs.start(steps=1)
+    cs.step()
+    assert cs._midpoint
+    u, u_old = cs.shell.u.x.array.copy(), cs.u_old.copy()
+
+    def fail(*args, **kwargs):
+        cs.shell.u.x.array[:] += 1.0  # a failed solve leaves its own state behind
+        raise SolverError("shell SNES failed (stand-in)")
+
+    monkeypatch.setattr(cs, "equilibrate", fail)
+    with caplog.at_level("WARNING", logger="shellwave"):
+        with cs.synced():
+            assert np.array_equal(cs.shell.u.x.array, u)
+    assert np.array_equal(cs.shell.u.x.array, u) and np.array_equal(cs.u_old, u_old)
+    assert cs.stats["unsynced_outputs"] == 1
+    assert "the written u is the step's own" in caplog.text
+    monkeypatch.undo()
+    cs.step()
+    assert np.all(np.isfinite(cs.shell.u.x.array))

@@ -47,3 +47,22 @@ def test_symmetry_lost_only_for_a_non_axisymmetric_shape(sphere_p2, comm):
     lost = shape.symmetry_lost(shape.axisymmetric_profile(X, X * (1 + dent)[:, None], p0, **kw))
     assert lost is not None
     assert 0.07 < lost[0] < 0.12 and abs(lost[1] - 2.0) < 0.2
+
+
+def test_azimuthal_pattern_finds_the_mode_and_ignores_a_translation():
+    """Radial bumps a cos 5φ on a band around the equator, plus a sideways translation
+    (which alone would read as m = 1): the equator's dominant mode is 5 with amplitude a."""
+    n = 4000
+    k = np.arange(n) + 0.5
+    theta, phi = np.arccos(1 - 2 * k / n), np.pi * (1 + 5 ** 0.5) * k   # Fibonacci sphere
+    X = np.column_stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    a = 0.02
+    bump = a * np.cos(5 * phi) * np.exp(-((theta - np.pi / 2) / 0.3) ** 2)
+    x = X * (1 + bump)[:, None] + np.array([0.1, -0.05, 0.2])
+    rings = shape.azimuthal_pattern(X, x, np.array([0, 0, 1.0]), width=0.05)
+    eq = min(rings, key=lambda r: abs(r["theta"] - np.pi / 2))
+    assert eq["dominant"] == 5 and eq["modes"][5] == pytest.approx(a, rel=0.05)
+    assert eq["modes"][1] < 0.05 * a                     # the translation is gone
+    assert all(r["modes"].size - 1 <= r["nodes"] // 3 for r in rings)
+    flat = shape.azimuthal_pattern(X, X * 1.1, np.array([0, 0, 1.0]), width=0.05)
+    assert max(r["modes"][1:].max() for r in flat) < 1e-5  # axisymmetric (u_r = 0.1): no mode
