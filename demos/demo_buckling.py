@@ -45,7 +45,7 @@ from shellwave.io import read_series
 
 # %%
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
-common = ["mesh.size=0.3", "time.dt=0.1"] if quick else ["mesh.size=0.1", "time.dt=0.025"]
+common = ["mesh.size=0.3", "time.dt=0.1"] if quick else []  # else the scene's: size 0.15, dt 0.04
 outdir = Path("results/demo_buckling")
 comm = MPI.COMM_WORLD
 
@@ -61,8 +61,8 @@ rigid_out = simulation.run(scenes.from_dict(rigid), outdir / "rigid", overwrite=
 
 # %% [markdown]
 # ## Pattern and wave speed (rank 0)
-# A mode counts as the pattern where it stands out: at least 10× the bump field and twice
-# the next mode on its ring.
+# A mode counts as the pattern where it stands out: at least 10× the bump field, twice the
+# next mode on its ring, and a wavelength of at least two elements (shorter is mesh noise).
 
 # %%
 if comm.rank == 0:
@@ -82,8 +82,10 @@ if comm.rank == 0:
         rows.append([t, ring["theta"], m, c[m - 1], np.sort(c)[-2], 2 * np.pi * np.sin(ring["theta"]) / m])
     rows = np.array(rows)
     bump = scene.shell.perturbation
-    clear = (rows[:, 3] >= 10 * bump) & (rows[:, 3] >= 2 * rows[:, 4])
-    k_best = int(np.argmax(np.where(clear, rows[:, 3], -1.0))) if clear.any() else int(np.argmax(rows[:, 3]))
+    clear = (rows[:, 3] >= 10 * bump) & (rows[:, 3] >= 2 * rows[:, 4]) & (rows[:, 5] >= 2 * scene.mesh.size)
+    # the pattern where the ring is longest: the clear output nearest the equator
+    k_best = int(np.argmin(np.where(clear, np.abs(rows[:, 1] - np.pi / 2), np.inf))) if clear.any() \
+        else int(np.argmax(rows[:, 3]))
 
     def arrival_at(out_dir, name, angle):
         Xa, _, T = read_series(out_dir / "arrival.h5", name)
@@ -125,7 +127,7 @@ if comm.rank == 0:
     fig.tight_layout()
     fig.savefig(outdir / "buckling_modes.png", dpi=130)
     np.savetxt(outdir / "buckling_pattern.csv", np.column_stack([rows, clear]), delimiter=",",
-               header="t,ring_theta,dominant_m,amplitude,next_amplitude,wavelength,clear", comments="")
+               header="t,ring_theta,dominant_m,amplitude,next_amplitude,wavelength,clear", comments="", fmt="%.6g")
     with open(outdir / "buckling.csv", "w") as fh:
         fh.write("quantity,value\n")
         fh.write(f"dominant_mode,{int(rows[k_best, 2])}\nmode_amplitude,{rows[k_best, 3]}\n")
@@ -135,7 +137,7 @@ if comm.rank == 0:
             key = label.replace(" ", "_")
             fh.write(f"arrival_{key}_coupled,{tb}\narrival_{key}_rigid,{tr}\narrival_{key}_relative_change,{rel}\n")
     seq = " ".join(f"{int(m)}@{t:.2f}" for t, m in zip(rows[clear, 0], rows[clear, 2]))
-    print(f"buckling: {int(clear.sum())} of {len(rows)} outputs show a clear azimuthal mode; largest: m = "
+    print(f"buckling: {int(clear.sum())} of {len(rows)} outputs show a clear azimuthal mode; nearest the equator: m = "
           f"{int(rows[k_best, 2])} (|c_m| = {rows[k_best, 3]:.3g} R at θ = {th_b / np.pi:.2f}π, t = {t_b:.2f}); "
           f"step cuts {s['shell']['step_cuts']}, relaxations {s['shell']['relaxations']}")
     print(f"  clear modes m@t: {seq or 'none'}")
