@@ -119,10 +119,19 @@ if comm.rank == 0:
     ur = np.einsum("ij,ij->i", u_b - u_b.mean(axis=0), X / r0[:, None])
     sel = np.abs(theta - th_b) < 0.5 * scene.mesh.size
     phi = np.arctan2(X[sel, 1], X[sel, 0])
+    # the axisymmetric part varies across the band: remove its linear trend in θ
+    dth = theta[sel] - th_b
+    trend = np.polyval(np.polyfit(dth, ur[sel], 1), dth)
     o = np.argsort(phi)
-    ax[2].plot(phi[o], ur[sel][o], ".-")
+    ax[2].plot(phi[o], (ur[sel] - trend)[o], ".", ms=3, label="nodes of the ring")
+    m_b = int(rows[k_best, 2])
+    A = np.column_stack([np.cos(m_b * phi), np.sin(m_b * phi)])
+    coef = np.linalg.lstsq(A, ur[sel] - trend, rcond=None)[0]
+    fine = np.linspace(-np.pi, np.pi, 400)
+    ax[2].plot(fine, coef[0] * np.cos(m_b * fine) + coef[1] * np.sin(m_b * fine), "r-", label=f"mode m = {m_b}")
+    ax[2].legend(fontsize=8)
     ax[2].set_xlabel("azimuth φ")
-    ax[2].set_ylabel("radial displacement u_r (R)")
+    ax[2].set_ylabel("u_r − axisymmetric part (R)")
     ax[2].set_title(f"t = {t_b:.2f}, ring θ = {th_b / np.pi:.2f}π: m = {int(rows[k_best, 2])}")
     fig.tight_layout()
     fig.savefig(outdir / "buckling_modes.png", dpi=130)
