@@ -126,7 +126,8 @@ class CoupledShell:
         # Newton's attempts backtrack on ‖F‖ (the chord's take plain steps: a line search needs a
         # true Newton direction). Measured on prism-edge at 5670 cells: plain Newton from the
         # predictor failed (DIVERGED_MAX_IT after 30) at t = 0.1 and 0.12 and at 0.12 the
-        # relaxation had to take over; backtracking, no Newton solve failed up to t = 0.5.
+        # relaxation had to take over; backtracking, the first Newton failure of the crossing is
+        # at its last step (t = 1.64).
         user_ls = "snes_linesearch_type" in sopt.petsc_options or \
             PETSc.Options().hasName(sopt.prefix + "snes_linesearch_type")
         self._newton_ls = None if user_ls or ground else "bt"
