@@ -396,12 +396,13 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
              cs.shell.V.dofmap.index_map.size_global * 3, comm.size, outdir)
     every, ck_every = scene.output.every, scene.time.checkpoint_every
     t_loop, report = time.perf_counter(), max(1, (nsteps - step0) // 20)
-    n = step0
+    n = good = step0
     with stop_requests() as stop_asked:
         try:
             for n in range(step0 + 1, nsteps + 1):
                 its0 = cs.stats["shell_iterations"]
                 cs.step()
+                good = n  # a failure from here on (output, diagnostics) leaves cs at step n
                 t1 = time.perf_counter()
                 arrival.update(cs.t, cs.chem.c.x.array)
                 if tracker:
@@ -431,11 +432,11 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                     raise Interrupted(f"stopped by a signal after step {n} (t={cs.t:.6g}); files closed, "
                                       f"continue with: shellwave run --resume {outdir}")
         except SolverError as e:
-            # cs holds the last good state (the failed step was restored): keep it resumable
-            save_checkpoint(outdir, cs, arrival, meta_now(n - 1), comm)
+            # cs holds the last good state (a failed step is restored): keep it resumable
+            save_checkpoint(outdir, cs, arrival, meta_now(good), comm)
             if writer:
                 writer.close()
-            raise SolverError(f"{e}; last good state (step {n - 1}) saved in {outdir}/checkpoint") from None
+            raise SolverError(f"{e}; last good state (step {good}) saved in {outdir}/checkpoint") from None
     loop_wall = time.perf_counter() - t_loop
     if ck_every and nsteps % ck_every:  # a finished run can always be extended (--resume DIR --set time.t_end=T)
         t1 = time.perf_counter()

@@ -354,3 +354,30 @@ def test_failed_output_solve_keeps_the_run(starfish_run, comm, monkeypatch, capl
     monkeypatch.undo()
     cs.step()
     assert np.all(np.isfinite(cs.shell.u.x.array))
+
+
+def test_failure_after_a_converged_step_checkpoints_that_step(starfish_run, comm, monkeypatch):
+    """A failure after step n converged (here at its output) leaves the state at step n: the
+    checkpoint says step n at t_n, and the resumed run ends at t_end with the full step count."""
+    from contextlib import contextmanager
+    from shellwave.coupling import CoupledShell
+    _, _, base = starfish_run
+    scene = scenes.load("starfish", TINY + ["time.checkpoint_every=100"])  # no periodic checkpoint
+    real = CoupledShell.synced
+
+    @contextmanager
+    def synced(self):
+        if self.t > 0.1:
+            raise SolverError("output solve failed (stand-in)")
+        with real(self):
+            yield
+
+    monkeypatch.setattr(CoupledShell, "synced", synced)
+    with pytest.raises(SolverError, match=r"last good state \(step 3\)"):
+        run_coupled(scene, base / "late", comm=comm)
+    meta = json.loads((base / "late" / "checkpoint" / "meta.json").read_text())
+    assert meta["step"] == 3 and meta["t"] == pytest.approx(0.15, abs=1e-12)
+    monkeypatch.undo()
+    run_coupled(None, comm=comm, resume=base / "late")
+    s = _summary(base / "late")
+    assert s["steps"] == 6 and s["t_final"] == pytest.approx(0.3, abs=1e-12)
