@@ -113,12 +113,9 @@ if comm.rank == 0:
     ax[1].set_xlabel("t")
     ax[1].legend()
     t_b, th_b = rows[k_best, 0], rows[k_best, 1]
-    u_b = U[times.index(t_b)]
-    r0 = np.linalg.norm(X, axis=1)
-    theta = np.arccos(np.clip(X @ (p0 / np.linalg.norm(p0)) / r0, -1, 1))
-    ur = np.einsum("ij,ij->i", u_b - u_b.mean(axis=0), X / r0[:, None])
+    theta, phi, ur = shape.polar_radial_displacement(X, X + U[times.index(t_b)], p0)
     sel = np.abs(theta - th_b) < 0.5 * scene.mesh.size
-    phi = np.arctan2(X[sel, 1], X[sel, 0])
+    phi = phi[sel]
     # the axisymmetric part varies across the band: remove its linear trend in θ
     dth = theta[sel] - th_b
     trend = np.polyval(np.polyfit(dth, ur[sel], 1), dth)

@@ -132,6 +132,18 @@ def mean_curvature_radius(rho: np.ndarray, z: np.ndarray, window: int = 7) -> np
     return rH
 
 
+def polar_radial_displacement(X: np.ndarray, x: np.ndarray, p0, *, centre_ref=None):
+    """(θ, φ, u_r) of each node: reference polar and azimuthal angle about the axis through the
+    centre and p₀, and the radial displacement with the mean displacement removed (serial)."""
+    c_ref = np.zeros(3) if centre_ref is None else np.asarray(centre_ref, float)
+    e, e1, e2 = polar_frame(p0, c_ref)
+    Xr = X - c_ref
+    r0 = np.linalg.norm(Xr, axis=1)
+    u = (x - X) - (x - X).mean(axis=0)
+    return (np.arccos(np.clip((Xr @ e) / r0, -1.0, 1.0)), np.arctan2(Xr @ e2, Xr @ e1),
+            np.einsum("ij,ij->i", u, Xr / r0[:, None]))
+
+
 def azimuthal_pattern(X: np.ndarray, x: np.ndarray, p0, *, width: float, mmax: int = 12,
                       thetas: np.ndarray | None = None, centre_ref=None) -> list[dict]:
     """Azimuthal Fourier modes of the radial displacement on rings of the reference surface
@@ -144,14 +156,7 @@ def azimuthal_pattern(X: np.ndarray, x: np.ndarray, p0, *, width: float, mmax: i
     (least-squares amplitudes) and the dominant m ≥ 1."""
     from shellwave.verify.arrival import angular_modes
 
-    c_ref = np.zeros(3) if centre_ref is None else np.asarray(centre_ref, float)
-    e, e1, e2 = polar_frame(p0, c_ref)
-    Xr = X - c_ref
-    r0 = np.linalg.norm(Xr, axis=1)
-    theta = np.arccos(np.clip((Xr @ e) / r0, -1.0, 1.0))
-    phi = np.arctan2(Xr @ e2, Xr @ e1)
-    u = (x - X) - (x - X).mean(axis=0)
-    ur = np.einsum("ij,ij->i", u, Xr / r0[:, None])
+    theta, phi, ur = polar_radial_displacement(X, x, p0, centre_ref=centre_ref)
     rings = []
     for th in (np.linspace(0.05, 0.95, 37) * np.pi if thetas is None else thetas):
         sel = np.abs(theta - th) < width
