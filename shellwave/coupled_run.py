@@ -252,10 +252,7 @@ def _extended(data: dict, extend: list[str] | None) -> dict:
     for key in keys:
         if key not in EXTENDABLE:
             raise InputError(f"--resume: --set {key} cannot change on resume (allowed: {', '.join(EXTENDABLE)})")
-    data = scenes_mod.apply_overrides(data, extend)
-    if data["time"].get("crossings", 0.0) and "time.t_end" in keys:
-        raise InputError("time.t_end: the run ends after time.crossings; set time.crossings, or time.crossings=0 too")
-    return data
+    return scenes_mod.apply_overrides(data, extend)
 
 
 def _check_extends(meta: dict, t_end: float, nsteps: int) -> None:

@@ -335,6 +335,11 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if not isinstance(data[parts[0]], dict):
             raise InputError(f"--set: '{parts[0]}' is not a section")
         data[parts[0]][parts[1]] = value
+    keys = {item.split("=", 1)[0].strip() for item in overrides}
+    if "time.t_end" in keys and "time.crossings" not in keys and data.get("time", {}).get("crossings", 0.0):
+        # the crossings rule would silently win over the value the user just typed
+        raise InputError(f"time.t_end: the scene ends after time.crossings = {data['time']['crossings']}; "
+                         "add --set time.crossings=0 to end at time.t_end, or set time.crossings")
     return data
 
 

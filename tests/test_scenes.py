@@ -42,6 +42,16 @@ def test_overrides_are_typed():
     assert math.isclose(s.time.t_end, 0.5) and s.chemistry.origin == [0, 0, 1] and s.chemistry.scheme == "leapfrog"
 
 
+def test_end_time_set_on_a_crossings_scene_is_not_ignored():
+    # the crossings rule used to override the typed t_end without a word
+    with pytest.raises(InputError, match=r"^time.t_end: .*time.crossings=0") as e:
+        scenes.load("starfish", ["time.t_end=0.5"])
+    assert "\n" not in str(e.value)
+    s = scenes.load("starfish", ["time.t_end=0.5", "time.crossings=0"])
+    assert s.time.crossings == 0 and math.isclose(s.time.t_end, 0.5)
+    assert scenes.load("starfish", ["time.crossings=2"]).time.crossings == 2
+
+
 def test_toml_file_and_unknown_section(tmp_path):
     p = tmp_path / "wave.toml"
     p.write_text('[mesh]\nkind = "cube"\nL = 2.0\n[time]\ndt = 0.1\nt_end = 1.0\n[petsc]\nchem_ksp_type = "preonly"\n')
