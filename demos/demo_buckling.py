@@ -24,7 +24,8 @@
 #     python demos/demo_buckling.py
 #     mpiexec -n 2 python demos/demo_buckling.py
 #
-# `SHELLWAVE_DEMO_QUICK=1`: coarse (used by the tests). Output in `results/demo_buckling/`.
+# `SHELLWAVE_DEMO_QUICK=1`: coarse and only to t = 1.6, past the equator (used by the tests).
+# Output in `results/demo_buckling/`.
 
 # %%
 import json
@@ -45,7 +46,9 @@ from shellwave.io import read_series
 
 # %%
 quick = os.environ.get("SHELLWAVE_DEMO_QUICK") == "1"
-common = ["mesh.size=0.3", "time.dt=0.1"] if quick else []  # else the scene's: size 0.15, dt 0.04
+# quick: the pattern forms before t = 1.6; the refocusing at the antipode needs relaxations
+common = ["mesh.size=0.3", "time.dt=0.1", "time.crossings=0", "time.t_end=1.6"] if quick else []
+# else the scene's: size 0.15, dt 0.04, one crossing
 outdir = Path("results/demo_buckling")
 comm = MPI.COMM_WORLD
 
@@ -148,5 +151,8 @@ if comm.rank == 0:
           f"step cuts {s['shell']['step_cuts']}, relaxations {s['shell']['relaxations']}")
     print(f"  clear modes m@t: {seq or 'none'}")
     for label, tb, tr, rel in arrivals:
-        print(f"  arrival at the {label}: {tb:.4f} coupled vs {tr:.4f} rigid ({100 * rel:+.2f} %)")
+        if np.isnan(tb + tr):
+            print(f"  arrival at the {label}: not reached by t = {times[-1]:.2f}")
+        else:
+            print(f"  arrival at the {label}: {tb:.4f} coupled vs {tr:.4f} rigid ({100 * rel:+.2f} %)")
     print(f"wrote {outdir}/buckling_modes.png, buckling_pattern.csv, buckling.csv")
