@@ -63,6 +63,7 @@ from mpi4py import MPI
 import numpy as np
 
 import shellwave  # noqa: F401  (imports dolfinx_solver before dolfinx)
+from shellwave.errors import InputError
 import dolfinx
 import dolfinx.fem
 import dolfinx.io.gmsh
@@ -596,33 +597,50 @@ def write_msh(kind: str, path: str | Path, *, size: float, order: int = 2,
 
 
 def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> Surface:
-    """Read a .msh written by :func:`write_msh` (needs its ``.json`` sidecar)."""
+    """Read a .msh written by :func:`write_msh` (needs its ``.json`` sidecar). A file that is
+    not such a mesh raises InputError naming ``mesh.file`` (a user's scene value)."""
     path = Path(path)
+    side = path.with_suffix(".json")
     meta, err = None, ""
     if comm.rank == 0:
         try:
-            meta = json.loads(path.with_suffix(".json").read_text())
-        except Exception as exc:
-            err = f"{type(exc).__name__}: {exc}"
+            if not path.is_file():
+                raise FileNotFoundError(path)
+            meta = json.loads(side.read_text())
+            for key in ("kind", "params", "points", "closed"):
+                meta[key]  # noqa: B018  (a sidecar of another program)
+        except FileNotFoundError as exc:
+            err = "no such file" if not path.is_file() else \
+                f"its sidecar {side.name} is missing (write meshes with `shellwave mesh`; the .json goes with the .msh)"
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            err = f"its sidecar {side.name} is not shellwave mesh metadata ({type(exc).__name__}: {exc})"
     meta, err = comm.bcast((meta, err), root=0)
     if err:
-        raise RuntimeError(f"read_msh: cannot read sidecar of {path}: {err}")
+        raise InputError(f"mesh.file: '{path}': {err}")
     if comm.rank == 0:
         with _gmsh_model("shellwave-read") as gmsh:
             ok, err = True, ""
             try:
                 gmsh.merge(str(path))
+                if len(gmsh.model.mesh.getElementTypes(3)) or not len(gmsh.model.mesh.getElementTypes(2)):
+                    raise ValueError("shellwave needs triangles and no volume elements")
             except Exception as exc:
                 ok, err = False, f"{type(exc).__name__}: {exc}"
+            ok, err = comm.bcast((ok, err), root=0)
+            if not ok:
+                raise InputError(f"mesh.file: '{path}' is not a readable gmsh surface mesh ({err})")
             mesh, tags, curves = _to_dolfinx(gmsh.model, comm, ok, err)
     else:
+        ok, err = comm.bcast(None, root=0)
+        if not ok:
+            raise InputError(f"mesh.file: '{path}' is not a readable gmsh surface mesh ({err})")
         mesh, tags, curves = _to_dolfinx(None, comm, True, "")
     points = {k: np.asarray(v, dtype=np.float64) for k, v in meta["points"].items()}
     # Sidecars written before edges existed: fall back to the file's physical curves.
     edges = {k: int(v) for k, v in meta.get("edges", curves).items()}
     if edges != curves:
-        raise RuntimeError(f"read_msh: physical curves of {path} {curves} do not match the "
-                           f"sidecar's edges {edges}")
+        raise InputError(f"mesh.file: the physical curves of '{path}' {curves} do not match the "
+                         f"sidecar's edges {edges}")
     return Surface(mesh, meta["kind"], dict(meta["params"]), points, bool(meta["closed"]),
                    tags, edges)
 

@@ -20,7 +20,7 @@ from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
 from shellwave import schemes
-from shellwave.errors import SolverError
+from shellwave.errors import InputError, SolverError
 
 #: Default PETSc options of each named scheme (users override through the options database).
 SCHEMES: dict[str, dict[str, object]] = {
@@ -51,6 +51,12 @@ def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
         opts[prefix + key] = "" if defaults[key] is None else defaults[key]
     try:
         obj.setFromOptions()
+    except PETSc.Error as e:
+        # e.g. -shell_snes_type bogus: PETSc's last message line names the bad value
+        lines = [ln.split("] ", 1)[-1].strip() for ln in str(e).splitlines() if ln.strip()]
+        given = " ".join(f"-{k}" + (f" {v}" if v else "") for k, v in opts.getAll().items()
+                         if k.startswith(prefix) and k[len(prefix):] not in added)
+        raise InputError(f"PETSc options -{prefix}…: {lines[-1] if lines else e} (given: {given or 'none'})") from None
     finally:
         for key in added:
             opts.delValue(prefix + key)

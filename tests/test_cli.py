@@ -37,6 +37,10 @@ def test_run_writes_xdmf_and_summary(tmp_path):
 
 
 def test_bad_input_is_one_line_without_traceback(tmp_path):
+    not_a_mesh = tmp_path / "notes.msh"
+    not_a_mesh.write_text("not a mesh\n")
+    not_a_mesh.with_suffix(".json").write_text('{"kind": "sphere", "params": {}, "points": {}, "closed": true}')
+    (tmp_path / "no-sidecar.msh").write_text("$MeshFormat\n")
     for args, key in [(["run", "telegraph-sphere", "--set", "time.dt=-1"], "time.dt"),
                       (["run", "no-such-scene"], "scene"),
                       (["run", "telegraph-sphere", "--set", "chemistry.origin=vertex"], "chemistry.origin"),
@@ -46,8 +50,12 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                       (["run", "starfish", "--set", "coupling.splitting=euler"], "coupling.splitting"),
                       (["run", "--resume", "/nonexistent"], "--resume"),
                       (["mesh", "sphere", "--size", "0", "-o", str(tmp_path / "m.msh")], "size"),
-                      (["verify", "no-such-case"], "verify")]:
-        r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" else run_cli(*args)
+                      (["verify", "no-such-case"], "verify"),
+                      (["run", "telegraph-sphere", "--set", f"mesh.file='{not_a_mesh}'"], "mesh.file"),
+                      (["run", "telegraph-sphere", "--set", f"mesh.file='{tmp_path / 'no-sidecar.msh'}'"], "sidecar"),
+                      (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--out", str(tmp_path / "x"), "--",
+                        "-chem_ksp_type", "nonsense"], "-chem_ksp_type nonsense")]:
+        r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" and "--" not in args else run_cli(*args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -18,6 +18,7 @@ import dolfinx.geometry
 import ufl
 
 from shellwave import meshes
+from shellwave.errors import InputError
 
 COMM = MPI.COMM_WORLD
 SIZE = {"sphere": 0.2, "ellipsoid": 0.2, "cube": 0.2, "prism": 0.2, "cylinder": 0.5,
@@ -555,5 +556,5 @@ def test_read_msh_sidecar_edges(tmp_path):
     assert meshes.read_msh(path).edges == {"clamped": 1, "free_end": 2, "sides": 3}
     meta["edges"] = {"clamped": 1, "free_end": 3, "sides": 2}
     side.write_text(json.dumps(meta))
-    with pytest.raises(RuntimeError, match="do not match"):
+    with pytest.raises(InputError, match="^mesh.file: .*do not match"):
         meshes.read_msh(path)
