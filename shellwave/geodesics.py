@@ -20,7 +20,25 @@ def origin_point(surface, origin) -> np.ndarray:
             raise InputError(f"chemistry.origin: '{origin}' is not a named point of {surface.kind}; "
                              f"allowed: {', '.join(sorted(surface.points))} or [x, y, z]")
         return np.asarray(surface.points[origin], dtype=float)
-    return np.asarray(origin, dtype=float)
+    p = np.asarray(origin, dtype=float)
+    _check_on_surface(surface.mesh, p)
+    return p
+
+
+def _check_on_surface(mesh, p: np.ndarray) -> None:
+    """A point given as [x, y, z] must lie on the surface: off it, the initial pulse is the
+    tail of a Gaussian (a point 4 R above a sphere started no wave at all)."""
+    from mpi4py import MPI
+
+    x = mesh.geometry.x
+    comm = mesh.comm
+    d = comm.allreduce(float(np.min(np.linalg.norm(x - p, axis=1))) if len(x) else np.inf, op=MPI.MIN)
+    ncells = mesh.topology.index_map(2).size_local
+    h = mesh.h(2, np.arange(ncells, dtype=np.int32))
+    h = comm.allreduce(float(h.max()) if ncells else 0.0, op=MPI.MAX)
+    if d > h:
+        raise InputError(f"chemistry.origin: {p.tolist()} is {d:.3g} from the surface's nearest node; "
+                         f"it must lie on the surface (within one element, {h:.3g})")
 
 
 def polyhedron(surface):

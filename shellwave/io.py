@@ -51,7 +51,10 @@ def prepare_output_dir(comm: MPI.Comm, path: str | Path | None, default_base: Pa
             elif out.exists() and any(out.iterdir()) and not overwrite:
                 err = f"--out: '{out}' is not empty; choose another folder or pass --overwrite"
         if err is None:
-            out.mkdir(parents=True, exist_ok=True)
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+            except OSError as e:  # reported on every rank: the others wait in the bcast
+                err = f"--out: cannot create '{out}': {e.strerror}"
     err, out = comm.bcast((err, out), root=0)
     if err:
         raise InputError(err)

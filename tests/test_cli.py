@@ -53,9 +53,13 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                       (["verify", "no-such-case"], "verify"),
                       (["run", "telegraph-sphere", "--set", f"mesh.file='{not_a_mesh}'"], "mesh.file"),
                       (["run", "telegraph-sphere", "--set", f"mesh.file='{tmp_path / 'no-sidecar.msh'}'"], "sidecar"),
+                      (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--set", "chemistry.origin=[0, 0, 5]"],
+                       "chemistry.origin"),
+                      (["run", "telegraph-sphere", "--out", str(not_a_mesh / "x")], "--out"),
                       (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--out", str(tmp_path / "x"), "--",
                         "-chem_ksp_type", "nonsense"], "-chem_ksp_type nonsense")]:
-        r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" and "--" not in args else run_cli(*args)
+        r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" and not {"--", "--out"} & set(args) \
+            else run_cli(*args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
