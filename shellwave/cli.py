@@ -148,16 +148,19 @@ def _interrupted(e: BaseException) -> bool:
 
 
 def _mesh(args, comm) -> None:
+    import os
     from pathlib import Path
 
     from shellwave import meshes
-    from shellwave.errors import InputError
+    from shellwave.errors import InputError, ShellwaveError
 
     out = Path(args.output)
     if out.suffix != ".msh":
         raise InputError(f"--output: '{out}' must end in .msh")
     if out.exists() and not args.overwrite:
         raise InputError(f"--output: '{out}' exists; pass --overwrite to replace it")
+    if not out.parent.is_dir() or not os.access(out.parent, os.W_OK):
+        raise InputError(f"--output: cannot write into '{out.parent}' (no such folder, or not writable)")
     from shellwave.scenes import GEOMETRY_KEYS
 
     geometry = {k: getattr(args, k) for k in GEOMETRY_KEYS if getattr(args, k) is not None}
@@ -165,6 +168,8 @@ def _mesh(args, comm) -> None:
         path = meshes.write_msh(args.kind, out, size=args.size, order=args.order, comm=comm, **geometry)
     except ValueError as e:
         raise InputError(f"mesh: {e}") from None
+    except RuntimeError as e:  # gmsh could not mesh or write it (e.g. --output under /proc)
+        raise ShellwaveError(f"mesh: {e}") from None
     surf = meshes.read_msh(path, comm)
     cells = surf.mesh.topology.index_map(2).size_global
     if comm.rank == 0:

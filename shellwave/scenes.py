@@ -290,6 +290,9 @@ def from_dict(data: dict) -> Scene:
         raise InputError("name: expected a non-empty string")
     shell = ShellSection.from_dict(data["shell"]) if has_shell else None
     tsec = TimeSection.from_dict(data.get("time", {}))
+    if tsec.checkpoint_every and not has_shell:
+        raise InputError("time.checkpoint_every: checkpoints (and --resume) are for coupled scenes (with a [shell] "
+                         "section); a rigid-surface run has none, leave it 0")
     if tsec.adaptive:
         if not has_shell:
             raise InputError("time.adaptive: adaptive steps are for coupled scenes (with a [shell] section)")

@@ -28,6 +28,7 @@ def test_builtin_scenes_validate():
     ("output.fields=['c', 'w']", r"output.fields: 'w' is not a field of the telegraph model"),
     ("output.every=0", r"output.every: 0 out of range; must be >= 1"),
     ("time.dt=nan", r"time.dt: must be finite"),
+    ("time.checkpoint_every=5", r"time.checkpoint_every: checkpoints .* are for coupled scenes"),
     ("chemistry", r"--set: 'chemistry' is not of the form"),
     ("dt=1", r"--set: 'dt' must be section.key"),
 ])
