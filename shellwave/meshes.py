@@ -169,9 +169,40 @@ def _check_params(kind: str, size: float, order: int, geometry: dict) -> dict[st
             what = f"min(a/(2*sqrt(3)), length/2) = {limit:g}"
         if not (math.isfinite(r) and 0 <= r < limit):
             raise ValueError(f"rounding={r!r} is invalid for {kind}: need 0 <= rounding < {what}")
+    cells = _area(kind, p) / (0.433 * float(size) ** 2)  # equilateral triangles of side size
+    if cells > MAX_TRIANGLES:
+        smin = math.sqrt(_area(kind, p) / (0.433 * MAX_TRIANGLES))
+        raise ValueError(f"size={size!r} is too small for this {kind}: about {cells:.2g} triangles "
+                         f"(at most {MAX_TRIANGLES:.0e}); need size >= {smin:.3g}")
     p["size"] = float(size)
     p["order"] = int(order)  # int so it can be used as a degree directly
     return p
+
+
+# a typo'd size (1e-5 for 1e-2) would otherwise make gmsh run out of the machine's memory
+MAX_TRIANGLES = 3e6
+
+
+def _area(kind: str, p: dict[str, float]) -> float:
+    """The surface's area, within a few % (the estimate of its triangle count)."""
+    if kind == "sphere":
+        return 4 * math.pi * p["R"] ** 2
+    if kind == "ellipsoid":  # Knud Thomsen's formula (≤ 1.1 % off)
+        a, b, c, q = p["a"], p["b"], p["c"], 1.6075
+        return 4 * math.pi * (((a * b) ** q + (a * c) ** q + (b * c) ** q) / 3) ** (1 / q)
+    if kind == "cube":
+        return 6 * p["L"] ** 2
+    if kind == "prism":
+        return math.sqrt(3) / 2 * p["a"] ** 2 + 3 * p["a"] * p["length"]
+    if kind == "cylinder":
+        return 2 * math.pi * p["R"] * p["length"]
+    if kind == "roof":
+        return math.radians(p["angle"]) * p["R"] * p["length"]
+    if kind == "hemisphere":
+        return 2 * math.pi * p["R"] ** 2
+    if kind == "strip":
+        return p["length"] * p["b"]
+    return math.pi * (p["Ro"] ** 2 - p["Ri"] ** 2)  # annulus
 
 
 def _named_points(kind: str, p: dict[str, float]) -> dict[str, np.ndarray]:

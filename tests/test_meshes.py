@@ -295,6 +295,12 @@ def test_gmsh_state_left_as_found():
             gmsh.finalize()
 
 
+def test_triangle_estimate_matches_gmsh(sphere_p1):
+    # the estimate behind the size limit: within 10 % of what gmsh makes
+    n = sphere_p1.mesh.topology.index_map(2).size_global
+    assert abs(meshes._area("sphere", {"R": 1.0}) / (0.433 * 0.15 ** 2) / n - 1) < 0.1, n
+
+
 @pytest.mark.parametrize(
     "args, kwargs, name",
     [
@@ -309,6 +315,7 @@ def test_gmsh_state_left_as_found():
         (("cube",), {"size": 0.2, "L": 2.0, "rounding": 1.2}, "rounding"),
         (("prism",), {"size": 0.2, "rounding": 0.3}, "rounding"),
         (("ellipsoid",), {"size": 0.2, "c": 0.0}, "c"),
+        (("sphere",), {"size": 1e-5}, "size"),  # ~3e11 triangles: refused before gmsh starts
     ],
 )
 def test_invalid_arguments(args, kwargs, name):
