@@ -51,6 +51,7 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                       (["run", "--resume", "/nonexistent"], "--resume"),
                       (["mesh", "sphere", "--size", "0", "-o", str(tmp_path / "m.msh")], "size"),
                       (["verify", "no-such-case"], "verify"),
+                      (["verify", "--report", str(not_a_mesh / "report")], "cannot write"),  # before the sweeps
                       (["mesh", "sphere", "--size", "0.3", "-o", str(tmp_path / "no" / "m.msh")], "--output"),
                       (["run", "telegraph-sphere", "--set", f"mesh.file='{not_a_mesh}'"], "mesh.file"),
                       (["run", "telegraph-sphere", "--set", f"mesh.file='{tmp_path / 'no-sidecar.msh'}'"], "sidecar"),

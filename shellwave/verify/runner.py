@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -26,6 +27,8 @@ def main(args, comm) -> int:
     for n in names:
         if n not in cases:
             raise InputError(f"verify: unknown case '{n}'; see shellwave verify --list")
+    # the outputs' folders first: a sweep takes minutes, and its results must have somewhere to go
+    _writable(Path(args.report) if args.report else None, Path(args.json).parent if args.json else None, comm=comm)
     if args.report:
         out = Path(args.report)
         swept = [n for n in names if cases[n].sweep]
@@ -59,6 +62,24 @@ def main(args, comm) -> int:
     if failed and comm.rank == 0:
         print(f"FAILED: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _writable(*folders: Path | None, comm) -> None:
+    err = None
+    if comm.rank == 0:
+        for d in folders:
+            if d is None:
+                continue
+            try:
+                d.mkdir(parents=True, exist_ok=True)
+                if not os.access(d, os.W_OK):
+                    raise PermissionError(13, "not writable")
+            except OSError as e:
+                err = f"verify: cannot write into '{d}': {e.strerror}"
+                break
+    err = comm.bcast(err, root=0)
+    if err:
+        raise InputError(err)
 
 
 __all__ = ["main", "REGISTRY"]
