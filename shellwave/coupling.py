@@ -420,8 +420,10 @@ class CoupledShell:
         """Equilibrium for the initial concentration (continuation in its amplitude).
 
         On the ground the weight is ramped with the activation; where the static continuation
-        meets a limit point (measured: the prism at 0.919 of its weight) the shell is let down
-        the rest of the way by overdamped steps, which pass a snap-through that statics cannot."""
+        meets a limit point (measured: the prism at 0.919 of its weight; the buckling sphere at
+        size 0.075 at 0.94 of its initial pulse) the shell is taken the rest of the way by
+        overdamped steps, which pass a snap-through that statics cannot (a shell without
+        viscosity stops there with the reason)."""
         from shellwave.shell import continuation
 
         c0 = self.chem.c.x.array.copy()
@@ -442,13 +444,20 @@ class CoupledShell:
         try:
             continuation(self.shell, apply, steps=steps, log=log.info)
         except SolverError as e:
-            if rho_g is None or not str(e).startswith("continuation stopped"):
+            if self.shell.eta is None or not str(e).startswith("continuation stopped"):
                 raise
             stopped = e
         finally:
             self.shell.reuse_jacobian = True
             if mu_f is not None:
                 self.shell.ground.friction.value = mu_f
+        if rho_g is None and stopped is not None:
+            log.info("%s; going on with overdamped steps from s=%.4g", stopped, reached[0])
+            self.shell.reuse_jacobian = False
+            try:
+                self._settle(apply, reached[0])
+            finally:
+                self.shell.reuse_jacobian = True
         if rho_g is None and self.shell.bcs and self.shell.eta is not None:
             self._static_start()
         if rho_g is not None:
@@ -491,12 +500,16 @@ class CoupledShell:
         """Overdamped steps with the chemistry frozen until the shell rests on the ground
         (the continuation's viscous anchor at the initial state held it back): until no node
         moves by more than 10 ε per step (ε the friction slip; below it is the stick creep).
+        A pinned shell (no ground) stops at full load and the scene's viscosity: the static
+        Newton of _static_start finishes from there.
 
         Below full load (s < 1) each step also raises the load. A step that fails is retried
         with 4× the viscosity (a shorter pseudo-time step) and half the load increment; the
         viscosity relaxes back once steps are easy, and rest is only judged at the scene's."""
         sh = self.shell
-        tol = 10 * float(sh.ground.eps.value)
+        ground = sh.opt.ground is not None
+        tol = 10 * float(sh.ground.eps.value) if ground else np.inf
+        what = "settling on the ground" if ground else "start"
         eta0 = float(sh.eta.value)
         ds, k, du = 1.0 / 16, 0, np.inf
         while k < max_steps:
@@ -510,12 +523,12 @@ class CoupledShell:
                 sh.u.x.array[:] = u_n
                 apply(s)
                 if sh.eta.value > 1e4 * eta0:
-                    raise SolverError(f"settling on the ground failed at load s={s:.4g}: the overdamped step "
-                                      f"did not converge at 10^4 times the viscosity ({reason})" + sh.fold_note())
+                    raise SolverError(f"{what} failed at load s={s:.4g}: the overdamped step did not converge "
+                                      f"at 10^4 times the viscosity ({reason})" + sh.fold_note())
                 sh.eta.value *= 4.0
                 ds *= 0.5
-                log.info("settling: overdamped step at s=%.4g failed (%s); viscosity ×%g, load step %.3g",
-                         target, reason, float(sh.eta.value) / eta0, ds)
+                log.info("%s: overdamped step at s=%.4g failed (%s); viscosity ×%g, load step %.3g",
+                         what, target, reason, float(sh.eta.value) / eta0, ds)
                 continue
             k, s = k + 1, target
             du = self.mesh.comm.allreduce(float(np.abs(sh.u.x.array - u_n).max(initial=0.0)), op=MPI.MAX)
@@ -526,14 +539,17 @@ class CoupledShell:
             if s >= 1.0 and sh.eta.value == eta0 and du < tol:
                 break
             if k % 20 == 0:
-                log.info("settling on the ground: %d overdamped steps, load s=%.4g, viscosity ×%g, last change "
-                         "%.2g ℓ", k, s, float(sh.eta.value) / eta0, du / self.length)
+                log.info("%s: %d overdamped steps, load s=%.4g, viscosity ×%g, last change "
+                         "%.2g ℓ", what, k, s, float(sh.eta.value) / eta0, du / self.length)
         else:
             if s < 1.0:
-                raise SolverError(f"settling on the ground: the full weight is not reached after {max_steps} "
-                                  f"overdamped steps (load s={s:.4g})")
+                raise SolverError(f"{what}: the full {'weight' if ground else 'initial concentration'} is not "
+                                  f"reached after {max_steps} overdamped steps (load s={s:.4g})")
             log.warning("settling on the ground: still moving after %d overdamped steps (last change %.2g ℓ); "
                         "going on", max_steps, du / self.length)
+        if not ground:
+            log.info("start: full initial concentration reached in %d overdamped steps", k)
+            return
         st = sh.contact_state()
         log.info("settled on the ground in %d overdamped steps (last change %.2g ℓ): normal force/weight %.6f, "
                  "patch area %.4g, max penetration %.3g", k, du / self.length, st["normal_force"] / st["weight"],

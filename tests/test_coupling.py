@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import shellwave  # noqa: F401
+from mpi4py import MPI
 from shellwave import scenes
 from shellwave.coupled_run import build_coupled, run_coupled
 from shellwave.errors import InputError, SolverError
@@ -327,6 +328,42 @@ def test_conservative_wave_form_is_validated():
         scenes.load("starfish", TINY + ["coupling.wave_form=conservative", "coupling.mode=insensitive"])
     with pytest.raises(InputError, match="coupling.wave_form: 'conservative' is for the telegraph"):
         scenes.load("walking-sphere", ["coupling.wave_form=conservative"])
+
+
+def _started(scene, comm):
+    from shellwave.chemistry import gaussian_pulse
+    from shellwave.geodesics import distance_function, origin_point, resolve_method
+    surface = build_surface(scene, comm)
+    cs = build_coupled(scene, surface)
+    dist = distance_function(surface, origin_point(surface, "pole"), resolve_method(surface, "auto"))
+    cs.chem.set_initial(*gaussian_pulse(dist, sigma=scene.chemistry.sigma, gamma=cs.model.gamma))
+    cs.start(steps=1)
+    return cs
+
+
+def test_start_stopped_at_a_limit_point_goes_on_overdamped(starfish_run, comm, monkeypatch, caplog):
+    """Where the start's static continuation stops (measured: the buckling sphere at size 0.075
+    at s = 0.94 of its initial pulse), overdamped steps carry the shell to the full initial
+    concentration and the static Newton finishes: the same equilibrium as the plain start.
+    Stand-in: a continuation that stops at s = 0.5."""
+    import shellwave.shell as shell_mod
+    scene, _, _ = starfish_run
+    u_ref = _started(scene, comm).shell.u.x.array.copy()
+
+    def stopped(shell, apply, **kwargs):
+        apply(0.5)
+        shell.solve()
+        raise SolverError("continuation stopped at s=0.5 after 9 step cuts in a row (increment 0.002): stand-in")
+
+    monkeypatch.setattr(shell_mod, "continuation", stopped)
+    with caplog.at_level("INFO", logger="shellwave"):
+        cs = _started(scene, comm)
+    assert "going on with overdamped steps from s=0.5" in caplog.text
+    assert "full initial concentration reached" in caplog.text
+    assert np.array_equal(cs.c_geom.x.array, cs.chem.c.x.array)
+    scale = comm.allreduce(float(np.abs(u_ref).max()), op=MPI.MAX)
+    diff = comm.allreduce(float(np.abs(cs.shell.u.x.array - u_ref).max()), op=MPI.MAX)
+    assert scale > 1e-3 and diff < 1e-6 * scale, (diff, scale)
 
 
 def test_failed_output_solve_keeps_the_run(starfish_run, comm, monkeypatch, caplog):
