@@ -93,13 +93,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             from shellwave import scenes, simulation
-            if args.resume:
-                if args.scene or args.out:
-                    raise InputError("--resume: give only the run folder (the scene is stored in its checkpoint)")
-                out = simulation.run(None, resume=args.resume, comm=comm, extend=args.overrides or None)
-            else:
-                scene = scenes.load(args.scene, args.overrides)
-                out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)
+            try:
+                if args.resume:
+                    if args.scene or args.out:
+                        raise InputError("--resume: give only the run folder (the scene is stored in its checkpoint)")
+                    out = simulation.run(None, resume=args.resume, comm=comm, extend=args.overrides or None)
+                else:
+                    scene = scenes.load(args.scene, args.overrides)
+                    out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)
+            finally:
+                _warn_unused(petsc_opts, comm)
             if comm.rank == 0:
                 print(f"output: {out}")
         elif args.command == "scenes":
@@ -145,6 +148,17 @@ def _interrupted(e: BaseException) -> bool:
             return True
         e = e.__cause__ or e.__context__
     return False
+
+
+def _warn_unused(petsc_opts: dict[str, str], comm) -> None:
+    """PETSc ignores an option no solver asks for (a typo: -shell_snes_rtoll): say so."""
+    from petsc4py import PETSc
+
+    opts = PETSc.Options()
+    unused = [k for k in petsc_opts if not opts.used(k)]
+    if unused and comm.rank == 0:
+        print(f"shellwave: warning: PETSc option(s) {' '.join('-' + k for k in unused)} not used by any solver "
+              "(misspelt, or for a solver this scene does not build; prefixes: chem_, shell_)", file=sys.stderr)
 
 
 def _mesh(args, comm) -> None:

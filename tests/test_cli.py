@@ -84,8 +84,10 @@ def test_existing_output_is_not_overwritten(tmp_path):
 
 def test_petsc_options_after_double_dash(tmp_path):
     out = tmp_path / "be"
-    r = run_cli("run", *TINY, "--out", str(out), "--", "-chem_ts_type", "beuler")
+    r = run_cli("run", *TINY, "--out", str(out), "--", "-chem_ts_type", "beuler", "-chem_ts_typo", "x")
     assert r.returncode == 0, r.stderr
+    # a misspelt option is named; the used one is not
+    assert "warning: PETSc option(s) -chem_ts_typo not used" in r.stderr and "-chem_ts_type" not in r.stderr
     cn = tmp_path / "cn"
     run_cli("run", *TINY, "--out", str(cn))
     a = json.loads((out / "summary.json").read_text())["diagnostics"]["max_c_final"]
