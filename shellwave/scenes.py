@@ -268,6 +268,10 @@ def from_dict(data: dict) -> Scene:
     petsc = data.get("petsc", {})
     if not isinstance(petsc, dict) or any(isinstance(v, (dict, list)) for v in petsc.values()):
         raise InputError("petsc: must be a flat table of PETSc options (key = value)")
+    for key in petsc:
+        if not str(key).startswith(("chem_", "shell_")) or (str(key).startswith("shell_") and "shell" not in data):
+            allowed = "chem_ (the chemistry)" + (", shell_ (the shell)" if "shell" in data else "; this rigid scene has no shell")
+            raise InputError(f"petsc.{key}: options go to a solver by their prefix: {allowed}")
     chem = ChemistrySection.from_dict(data.get("chemistry", {}))
     out = OutputSection.from_dict(data.get("output", {}))
     second = "v" if chem.model == "telegraph" else "w"

@@ -110,7 +110,7 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
     dist = distance_function(surface, p0, method)
     t0 = time.perf_counter()
     chem = SurfaceChemistry(surface.mesh, model, dt=scene.time.dt, degree=c.degree,
-                            scheme=c.scheme or None, petsc_options=scene.petsc)
+                            scheme=c.scheme or None, petsc_options={k[len("chem_"):]: v for k, v in scene.petsc.items()})
     c0, v0 = gaussian_pulse(dist, sigma=c.sigma, C0=c.C0,
                             gamma=model.gamma if model.name == "telegraph" else None)
     chem.set_initial(c0, v0)

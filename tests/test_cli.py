@@ -93,6 +93,9 @@ def test_petsc_options_after_double_dash(tmp_path):
     a = json.loads((out / "summary.json").read_text())["diagnostics"]["max_c_final"]
     b = json.loads((cn / "summary.json").read_text())["diagnostics"]["max_c_final"]
     assert abs(a - b) > 1e-4  # backward Euler damps: the option reached the TS
+    table = tmp_path / "table"  # the scene's [petsc] table reaches it alike (it was sent as chem_chem_ts_type)
+    assert run_cli("run", *TINY, "--set", "petsc.chem_ts_type=beuler", "--out", str(table)).returncode == 0
+    assert json.loads((table / "summary.json").read_text())["diagnostics"]["max_c_final"] == a
 
 
 def test_mesh_command_roundtrip(tmp_path):

@@ -29,6 +29,8 @@ def test_builtin_scenes_validate():
     ("output.every=0", r"output.every: 0 out of range; must be >= 1"),
     ("time.dt=nan", r"time.dt: must be finite"),
     ("time.checkpoint_every=5", r"time.checkpoint_every: checkpoints .* are for coupled scenes"),
+    ("petsc.snes_rtol=1e-8", r"petsc.snes_rtol: options go to a solver by their prefix: chem_"),
+    ("petsc.shell_snes_rtol=1e-8", r"petsc.shell_snes_rtol: .*this rigid scene has no shell"),
     ("chemistry", r"--set: 'chemistry' is not of the form"),
     ("dt=1", r"--set: 'dt' must be section.key"),
 ])
