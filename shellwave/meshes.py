@@ -638,9 +638,10 @@ def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> Surface:
             if not path.is_file():
                 raise FileNotFoundError(path)
             meta = json.loads(side.read_text())
-            for key in ("kind", "params", "points", "closed"):
-                meta[key]  # noqa: B018  (a sidecar of another program)
-        except FileNotFoundError as exc:
+            missing = [k for k in ("kind", "params", "points", "closed") if k not in meta]
+            if missing:
+                raise KeyError(missing[0])
+        except FileNotFoundError:
             err = "no such file" if not path.is_file() else \
                 f"its sidecar {side.name} is missing (write meshes with `shellwave mesh`; the .json goes with the .msh)"
         except (OSError, ValueError, KeyError, TypeError) as exc:
