@@ -451,8 +451,9 @@ class CoupledShell:
             self.shell.reuse_jacobian = True
             if mu_f is not None:
                 self.shell.ground.friction.value = mu_f
-        if rho_g is None and stopped is not None:
-            log.info("%s; going on with overdamped steps from s=%.4g", stopped, reached[0])
+        if stopped is not None or rho_g is not None:  # on the ground: always settle onto it
+            if stopped is not None:
+                log.info("%s; going on with overdamped steps from s=%.4g", stopped, reached[0])
             self.shell.reuse_jacobian = False
             try:
                 self._settle(apply, reached[0])
@@ -460,14 +461,6 @@ class CoupledShell:
                 self.shell.reuse_jacobian = True
         if rho_g is None and self.shell.bcs and self.shell.eta is not None:
             self._static_start()
-        if rho_g is not None:
-            if stopped is not None:
-                log.info("%s; going on with overdamped loading from s=%.4g", stopped, reached[0])
-            self.shell.reuse_jacobian = False
-            try:
-                self._settle(apply, reached[0])
-            finally:
-                self.shell.reuse_jacobian = True
         self._refresh = True
         self.u_old[:] = self.shell.u.x.array
         self._geometry_changed()
@@ -545,8 +538,8 @@ class CoupledShell:
             if s < 1.0:
                 raise SolverError(f"{what}: the full {'weight' if ground else 'initial concentration'} is not "
                                   f"reached after {max_steps} overdamped steps (load s={s:.4g})")
-            log.warning("settling on the ground: still moving after %d overdamped steps (last change %.2g ℓ); "
-                        "going on", max_steps, du / self.length)
+            log.warning("%s: still moving after %d overdamped steps (last change %.2g ℓ); going on",
+                        what, max_steps, du / self.length)
         if not ground:
             log.info("start: full initial concentration reached in %d overdamped steps", k)
             return
