@@ -564,13 +564,14 @@ def _build_model(gmsh, kind: str, p: dict[str, float]) -> dict[str, int]:
     return edges
 
 
-def _to_dolfinx(gmsh_model, comm: MPI.Comm, ok: bool, err: str
+def _to_dolfinx(gmsh_model, comm: MPI.Comm, ok: bool, err: str, failure=None
                 ) -> tuple[dolfinx.mesh.Mesh, dolfinx.mesh.MeshTags | None, dict[str, int]]:
-    """Distribute the rank-0 model: mesh, facet tags and the physical curves (name -> tag)."""
+    """Distribute the rank-0 model: mesh, facet tags and the physical curves (name -> tag).
+    ``failure(err)``: the exception for a rank-0 failure (default RuntimeError)."""
     # Broadcast failure from rank 0 first, so other ranks do not hang in model_to_mesh.
     ok, err = comm.bcast((ok, err), root=0)
     if not ok:
-        raise RuntimeError(f"gmsh failed on rank 0: {err}")
+        raise (failure or (lambda e: RuntimeError(f"gmsh failed on rank 0: {e}")))(err)
     part = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet, 2)
     data = dolfinx.io.gmsh.model_to_mesh(gmsh_model, comm, 0, gdim=3, partitioner=part)
     curves = {n: int(g.tag) for n, g in data.physical_groups.items() if g.dim == 1}
@@ -649,6 +650,9 @@ def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> Surface:
     meta, err = comm.bcast((meta, err), root=0)
     if err:
         raise InputError(f"mesh.file: '{path}': {err}")
+    def unreadable(err: str) -> InputError:
+        return InputError(f"mesh.file: '{path}' is not a readable gmsh surface mesh ({err})")
+
     if comm.rank == 0:
         with _gmsh_model("shellwave-read") as gmsh:
             ok, err = True, ""
@@ -658,15 +662,9 @@ def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> Surface:
                     raise ValueError("shellwave needs triangles and no volume elements")
             except Exception as exc:
                 ok, err = False, f"{type(exc).__name__}: {exc}"
-            ok, err = comm.bcast((ok, err), root=0)
-            if not ok:
-                raise InputError(f"mesh.file: '{path}' is not a readable gmsh surface mesh ({err})")
-            mesh, tags, curves = _to_dolfinx(gmsh.model, comm, ok, err)
+            mesh, tags, curves = _to_dolfinx(gmsh.model, comm, ok, err, unreadable)
     else:
-        ok, err = comm.bcast(None, root=0)
-        if not ok:
-            raise InputError(f"mesh.file: '{path}' is not a readable gmsh surface mesh ({err})")
-        mesh, tags, curves = _to_dolfinx(None, comm, True, "")
+        mesh, tags, curves = _to_dolfinx(None, comm, True, "", unreadable)
     points = {k: np.asarray(v, dtype=np.float64) for k, v in meta["points"].items()}
     # Sidecars written before edges existed: fall back to the file's physical curves.
     edges = {k: int(v) for k, v in meta.get("edges", curves).items()}
