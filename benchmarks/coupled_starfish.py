@@ -4,8 +4,9 @@
 
 Reports the wall time of the crossing, the per-step split (chemistry, shell residual,
 Jacobian, factorisation, solve, output) and, measured in the same run, the ratio of one
-coupled step to (one shell residual assembly + one solve with the kept LU). Targets (issue 4):
-<= 10 min on 2 ranks, ratio <= 3.
+coupled step to one shell residual assembly plus one LU solve, in both readings of "LU solve":
+a solve with the kept factors ("ratio") and a numeric factorisation plus solve
+("ratio_factorise_and_solve"). Targets (issue 4): <= 10 min on 2 ranks, ratio <= 3.
 """
 
 import argparse
@@ -39,6 +40,8 @@ def main():
                           "ranks": s["ranks"], "steps": s["steps"], "total_s": w["total"], "loop_s": w["loop"],
                           "per_step_s": w["per_step"], "unit_s": w["shell_residual_plus_lu_solve"],
                           "ratio": w["step_over_residual_plus_solve"],
+                          "unit_factorise_and_solve_s": w["shell_residual_plus_factorise_and_solve"],
+                          "ratio_factorise_and_solve": w["step_over_residual_plus_factorise_and_solve"],
                           "split_s": {k: v for k, v in w.items() if k.startswith("loop_") or k in ("output", "start")},
                           "shell": s["shell"]}, indent=1))
 
