@@ -160,7 +160,8 @@ def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
     the shell to equilibrium (measured: 7 pseudo-steps); without it this run stops (test above,
     relax_steps = 0). Newton's default backtracking converges on the same step by itself."""
     _, _, base = starfish_run
-    stiff = TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.15", "coupling.max_cuts=0"]
+    stiff = TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.15", "coupling.max_cuts=0",
+                    "coupling.start_steps=4"]  # as above: a one-step start fails its 30 iterations first
     s = _summary(run_coupled(scenes.load("starfish", stiff + ["petsc.shell_snes_linesearch_type=basic"]),
                              base / "relax", comm=comm))
     assert s["shell"]["relaxations"] >= 1 and s["shell"]["relaxation_steps"] >= s["shell"]["relaxations"]
