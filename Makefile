@@ -22,13 +22,14 @@ test: test-serial test-parallel
 # Tests run coarse meshes: compile the shell forms at -O0 (4x faster JIT, see shellwave/shell.py).
 test-serial test-parallel: export SHELLWAVE_JIT_OPT ?= -O0
 
-# The serial tests in JOBS worker processes, one test file per worker (a file's module fixtures
-# are built once); the demos' mpiexec runs share the cores with the other worker. One BLAS
+# The serial tests in JOBS worker processes, a test file on one worker (its module fixtures are
+# built once; tests/conftest.py groups them), each demo on whichever worker is free; the demos'
+# mpiexec runs share the cores with the other worker. One BLAS
 # thread per worker, as under mpiexec (shellwave/__init__.py): spinning threads oversubscribe.
 test-serial: export OPENBLAS_NUM_THREADS ?= 1
 test-serial: export OMP_NUM_THREADS ?= 1
 test-serial: $(STAMP)
-	$(PY) -m pytest -q -n $(JOBS) --dist loadfile --durations=10 $(PYTEST_ARGS)
+	$(PY) -m pytest -q -n $(JOBS) --dist loadgroup --durations=10 $(PYTEST_ARGS)
 
 test-parallel: $(STAMP)
 	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q --durations=10 -m "parallel and not slow" -p no:cacheprovider $(PYTEST_ARGS)

@@ -69,3 +69,13 @@ def run_cli(*args, cwd=None, np=1, timeout=600):
     """Run the shellwave command line in a subprocess (serial tests only)."""
     cmd, env = cli_command(*args, np=np)
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under `pytest -n N --dist loadgroup` (make test) a test file's tests stay on one worker,
+    so its module fixtures (compiled shells, runs) are built once; the demos, each its own
+    mpiexec run with no fixture, go to whichever worker is free (one file of them was the
+    serial phase's longest unit)."""
+    for item in items:
+        if item.path.name != "test_demos.py":
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))

@@ -140,10 +140,13 @@ def test_finished_run_is_extended(starfish_run, tight_run, comm):
 
 def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
     """Ascidian-strength activation (A_C = 3 at the pulse) in big steps: the driver either
-    cuts steps (logged, counted) or stops with SNES's reason and keeps a checkpoint; no NaN."""
+    cuts steps (logged, counted) or stops with SNES's reason and keeps a checkpoint; no NaN.
+    Newton capped at 12 iterations: the second full step needs 29 from the last state
+    (measured), so it has to be cut (measured: 2 cuts, to dt/4)."""
     _, _, base = starfish_run
     scene = scenes.load("starfish", TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.3",
-                                            "coupling.max_cuts=3", "coupling.relax_steps=0", "coupling.start_steps=4"])
+                                            "coupling.max_cuts=3", "coupling.relax_steps=0", "coupling.start_steps=4",
+                                            "petsc.shell_snes_max_it=12"])
     try:
         out = run_coupled(scene, base / "stiff", comm=comm)
     except SolverError as e:
@@ -151,7 +154,7 @@ def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
         assert (base / "stiff" / "checkpoint" / "meta.json").exists()
         return
     s = _summary(out)
-    assert np.isfinite(s["diagnostics"]["max_c_final"])
+    assert s["shell"]["step_cuts"] >= 1 and np.isfinite(s["diagnostics"]["max_c_final"])
 
 
 def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
