@@ -160,8 +160,8 @@ def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
 def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
     """The same stiff first step with no step cuts allowed. With plain Newton steps (the scene
     asks for them) Newton fails and the overdamped relaxation at the frozen chemistry carries
-    the shell to equilibrium (measured: 7 pseudo-steps); without it this run stops (test above,
-    relax_steps = 0). Newton's default backtracking converges on the same step by itself."""
+    the shell to equilibrium (measured: 7 pseudo-steps); with relax_steps = 0 and no cuts it
+    would stop. Newton's default backtracking converges on the same step by itself."""
     _, _, base = starfish_run
     stiff = TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.15", "coupling.max_cuts=0",
                     "coupling.start_steps=4"]  # as above: a one-step start fails its 30 iterations first
