@@ -258,6 +258,11 @@ class CoupledShell:
         R = PETSc.SNES.ConvergedReason
         fnorm = norms[2]
         rtol, atol, _, max_it = snes.getTolerances()
+        if self.shell.opt.ground is not None:
+            # Newton's last (quadratic) step lands far below rtol, a chord just below it: on the
+            # walking prism the contact force then differed from Newton's by up to 2e-3 of the
+            # weight (a viscous share). A decade lower costs the chord ≈ 2 more residuals.
+            rtol *= 0.1
         if its == 0:
             self._chord_f = []
         self._chord_f.append(fnorm)
@@ -286,7 +291,7 @@ class CoupledShell:
         sh = self.shell
         u_try = sh.u.x.array.copy()
         # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
-        # nonlinearity (measured: it failed after 30 iterations on most steps): go to Newton
+        # nonlinearity (measured: it failed after 30 iterations on most steps): go to Newton;
         # where a fresh-but-frozen Jacobian just failed (strongly nonlinear steps, e.g. the
         # starfish's refocusing at the antipode: 6 steps in a row), Newton goes first for the
         # next 1, 2, 4, 8 solves (doubling while it keeps failing)
@@ -323,7 +328,11 @@ class CoupledShell:
                 self._fresh_backoff = 0 if its >= 0 else max(2 * self._fresh_backoff, 1)
                 self._skip_fresh = min(self._fresh_backoff, 8)
             if its >= 0:
-                self._refresh = how.startswith("newton")  # the kept LU is Newton's last, refresh next time
+                # the kept LU is Newton's last: pinned shells refresh it at the next predictor
+                # ("fresh"); on the ground the next solve tries a chord on it first (measured on
+                # the walking sphere, 632 cells, 60 steps: 28 % less loop time, the trajectory
+                # within 2e-8 ℓ; a chord that stalls stops within a few residuals, then Newton)
+                self._refresh = how.startswith("newton") and sh.opt.ground is None
                 # only the last state converged (measured: the ascidian's conservative run from t ≈ 1.5,
                 # Newton from the predictor failing after 30 iterations at every step, from uⁿ in 4):
                 # no predictor for the next 1, 2, 4, 8 solves (doubling while it keeps happening)
