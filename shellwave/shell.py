@@ -602,8 +602,11 @@ class _ShermanMorrison:
             pre = self.sh.opt.prefix + "sm_"
             self.inner = PETSc.KSP().create(P.comm)
             self.inner.setOptionsPrefix(pre)
+            # a scene's shell_sm_* options are only in the database while the SNES reads its
+            # own (set_from_options), so they are passed on here, after it
+            scene = {k[len("sm_"):]: v for k, v in self.sh.opt.petsc_options.items() if k.startswith("sm_")}
             set_from_options(self.inner, pre, {"ksp_type": "preonly", "pc_type": "lu",
-                                               "pc_factor_mat_solver_type": "mumps"})
+                                               "pc_factor_mat_solver_type": "mumps", **scene})
         self.inner.setOperators(P)
         self.inner.setUp()
         u = self.sh._u_lrc

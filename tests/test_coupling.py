@@ -85,6 +85,18 @@ def test_scene_leaves_out_unused_terms(comm):
     assert cs.shell.u_prev is not None  # viscosity > 0 in the scene: the viscous term is built
 
 
+def test_scene_options_reach_the_volume_solver(comm):
+    """A scene's shell_sm_* options configure the LU inside the Sherman–Morrison PC of the volume
+    term (they used to be read by the SNES only and dropped: a superlu_dist run was MUMPS)."""
+    scene = scenes.load("starfish", TINY + ["petsc.shell_sm_pc_factor_mat_solver_type=superlu_dist"])
+    cs = build_coupled(scene, build_surface(scene, comm))
+    cs.chem.c.x.array[:] = 0.5  # uniform activation: the start has a shell to solve
+    cs.start(steps=1)
+    assert cs.shell.snes.getIterationNumber() > 0
+    inner = cs.shell.snes.getKSP().getPC().getPythonContext().inner
+    assert inner.getPC().getFactorSolverType() == "superlu_dist"
+
+
 # A resumed run refreshes the shell Jacobian, so its chord iterates differ from the
 # uninterrupted run's by the shell tolerance: with shell_rtol = 1e-5 the final max c differed
 # by 4.6e-9 (measured); with shell_rtol = 1e-10 both runs agree to round-off.
