@@ -58,7 +58,7 @@ from petsc4py import PETSc
 from shellwave.errors import InputError, SolverError
 from shellwave.meshes import cell_diameter
 from shellwave.surface import reference_normal
-from shellwave.timestepping import _reason_name, set_from_options, weak_callback
+from shellwave.timestepping import _reason_name, scoped_options, set_from_options, weak_callback
 
 
 # -O1: the shell Jacobian's C code compiles ~40 % faster than at -O2 and assembles as fast
@@ -488,7 +488,10 @@ class KoiterShell:
             self.u_moment_ref.x.array[:] = self.u.x.array
         fem_petsc.assign(self.u, self.x)
         fem_petsc.set_bc(self.x, self.bcs)
-        self.snes.solve(None, self.x)
+        # the scene's options stay in the database while the solver sets up what it creates on
+        # first use (the LU factor reads -shell_mat_mumps_*, the volume term's inner LU -shell_sm_*)
+        with scoped_options(self.opt.prefix, self.opt.petsc_options):
+            self.snes.solve(None, self.x)
         reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
         self.iterations_total += its
@@ -602,11 +605,8 @@ class _ShermanMorrison:
             pre = self.sh.opt.prefix + "sm_"
             self.inner = PETSc.KSP().create(P.comm)
             self.inner.setOptionsPrefix(pre)
-            # a scene's shell_sm_* options are only in the database while the SNES reads its
-            # own (set_from_options), so they are passed on here, after it
-            scene = {k[len("sm_"):]: v for k, v in self.sh.opt.petsc_options.items() if k.startswith("sm_")}
             set_from_options(self.inner, pre, {"ksp_type": "preonly", "pc_type": "lu",
-                                               "pc_factor_mat_solver_type": "mumps", **scene})
+                                               "pc_factor_mat_solver_type": "mumps"})
         self.inner.setOperators(P)
         self.inner.setUp()
         u = self.sh._u_lrc

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from contextlib import contextmanager
 
 import numpy as np
 import ufl
@@ -39,27 +40,34 @@ def _reason_name(cls, reason: int) -> str:
     return str(reason)
 
 
-def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
-    """``obj.setFromOptions()`` with defaults for the keys the user did not set.
-
-    The defaults are removed from the options database afterwards, so two objects with the
-    same prefix but different defaults do not see each other's.
-    """
+@contextmanager
+def scoped_options(prefix: str, options: dict[str, object]):
+    """``options`` in the PETSc options database for the duration of the block, except keys
+    already there (the command line wins); removed afterwards, so objects with the same prefix
+    but different options do not see each other's."""
     opts = PETSc.Options()
-    added = [k for k in defaults if not opts.hasName(prefix + k)]
+    added = [k for k in options if not opts.hasName(prefix + k)]
     for key in added:
-        opts[prefix + key] = "" if defaults[key] is None else defaults[key]
+        opts[prefix + key] = "" if options[key] is None else options[key]
     try:
-        obj.setFromOptions()
-    except PETSc.Error as e:
-        # e.g. -shell_snes_type bogus: PETSc's last message line names the bad value
-        lines = [ln.split("] ", 1)[-1].strip() for ln in str(e).splitlines() if ln.strip()]
-        given = " ".join(f"-{k}" + (f" {v}" if v else "") for k, v in opts.getAll().items()
-                         if k.startswith(prefix) and k[len(prefix):] not in added)
-        raise InputError(f"PETSc options -{prefix}…: {lines[-1] if lines else e} (given: {given or 'none'})") from None
+        yield added
     finally:
         for key in added:
             opts.delValue(prefix + key)
+
+
+def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
+    """``obj.setFromOptions()`` with defaults for the keys the user did not set."""
+    opts = PETSc.Options()
+    with scoped_options(prefix, defaults) as added:
+        try:
+            obj.setFromOptions()
+        except PETSc.Error as e:
+            # e.g. -shell_snes_type bogus: PETSc's last message line names the bad value
+            lines = [ln.split("] ", 1)[-1].strip() for ln in str(e).splitlines() if ln.strip()]
+            given = " ".join(f"-{k}" + (f" {v}" if v else "") for k, v in opts.getAll().items()
+                             if k.startswith(prefix) and k[len(prefix):] not in added)
+            raise InputError(f"PETSc options -{prefix}…: {lines[-1] if lines else e} (given: {given or 'none'})") from None
 
 
 def weak_callback(method):

@@ -85,16 +85,20 @@ def test_scene_leaves_out_unused_terms(comm):
     assert cs.shell.u_prev is not None  # viscosity > 0 in the scene: the viscous term is built
 
 
-def test_scene_options_reach_the_volume_solver(comm):
+@pytest.mark.parametrize("option, check", [
+    ("shell_sm_pc_factor_mat_solver_type=superlu_dist", lambda pc: pc.getFactorSolverType() == "superlu_dist"),
+    ("shell_sm_mat_mumps_icntl_14=45", lambda pc: pc.getFactorMatrix().getMumpsIcntl(14) == 45)])
+def test_scene_options_reach_the_volume_solver(comm, option, check):
     """A scene's shell_sm_* options configure the LU inside the Sherman–Morrison PC of the volume
-    term (they used to be read by the SNES only and dropped: a superlu_dist run was MUMPS)."""
-    scene = scenes.load("starfish", TINY + ["petsc.shell_sm_pc_factor_mat_solver_type=superlu_dist"])
+    term, the factor's own ones (read at its first factorisation) included; they used to be in
+    the database only while the SNES read its options (measured: a superlu_dist run was MUMPS,
+    and a block low-rank one stored uncompressed factors)."""
+    scene = scenes.load("starfish", TINY + [f"petsc.{option}"])
     cs = build_coupled(scene, build_surface(scene, comm))
     cs.chem.c.x.array[:] = 0.5  # uniform activation: the start has a shell to solve
     cs.start(steps=1)
     assert cs.shell.snes.getIterationNumber() > 0
-    inner = cs.shell.snes.getKSP().getPC().getPythonContext().inner
-    assert inner.getPC().getFactorSolverType() == "superlu_dist"
+    assert check(cs.shell.snes.getKSP().getPC().getPythonContext().inner.getPC())
 
 
 # A resumed run refreshes the shell Jacobian, so its chord iterates differ from the
