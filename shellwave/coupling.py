@@ -330,8 +330,9 @@ class CoupledShell:
             if its >= 0:
                 # the kept LU is Newton's last: pinned shells refresh it at the next predictor
                 # ("fresh"); on the ground the next solve tries a chord on it first (measured on
-                # the walking sphere, 632 cells, 60 steps: 28 % less loop time, the trajectory
-                # within 2e-8 ℓ; a chord that stalls stops within a few residuals, then Newton)
+                # the walking sphere, 632 cells, 60 steps, before the ground's rtol/10: 28 % less
+                # loop time, the trajectory within 2e-8 ℓ; a chord that stalls stops within a few
+                # residuals, then Newton)
                 self._refresh = how.startswith("newton") and sh.opt.ground is None
                 # only the last state converged (measured: the ascidian's conservative run from t ≈ 1.5,
                 # Newton from the predictor failing after 30 iterations at every step, from uⁿ in 4):
