@@ -145,6 +145,8 @@ class ImplicitTS:
         self.ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
         self.ts.setErrorIfStepFails(False)
         set_from_options(self.ts, prefix, defaults)
+        # the factor reads its mat_mumps_* options at the first factorisation, inside a step
+        self._scope = (prefix, dict(petsc_options or {}))
         self.ts.setSolution(self.x)
         self.ts.setUp()
 
@@ -202,7 +204,8 @@ class ImplicitTS:
 
     # -- stepping ------------------------------------------------------------------------
     def step(self) -> None:
-        self.ts.step()
+        with scoped_options(*self._scope):
+            self.ts.step()
         reason = self.ts.getConvergedReason()
         if reason < 0:
             snes = self.ts.getSNES()
@@ -242,6 +245,7 @@ class IMEXBDF2:
         self.ksp = PETSc.KSP().create(V.mesh.comm)
         self.ksp.setOptionsPrefix(prefix)
         set_from_options(self.ksp, prefix, {**_LU, **(petsc_options or {})})
+        self._scope = (prefix, dict(petsc_options or {}))  # for the factor, as in ImplicitTS
         self.x = fem_petsc.create_vector(V)
         self.x_prev = self.x.duplicate()
         self.r = self.x.duplicate()
@@ -320,7 +324,8 @@ class IMEXBDF2:
             self.b.axpy(-1.0, self.r_prev)
         self.x.copy(self.x_prev)
         self.r.copy(self.r_prev)
-        self.ksp.solve(self.b, self.x)
+        with scoped_options(*self._scope):
+            self.ksp.solve(self.b, self.x)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
             raise SolverError(f"IMEX step failed at t={self.t:.6g}: KSP {_reason_name(PETSc.KSP.ConvergedReason, reason)}")

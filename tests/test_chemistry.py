@@ -155,3 +155,24 @@ def test_tiny_eps_fhn_imex_stays_bounded(sphere_p2):
         chem.step()
     c = chem.c.x.array
     assert np.isfinite(c).all() and c.min() > -0.1 and c.max() < 1.1
+
+
+def _factor(chem):
+    it = chem._integrator
+    ksp = it.ksp if hasattr(it, "ksp") else it.ts.getSNES().getKSP()
+    return ksp.getPC().getFactorMatrix()
+
+
+@pytest.mark.parametrize("scheme", ["cn", "imex"])
+def test_factor_options_reach_the_chemistry_lu(sphere_p2, scheme):
+    """A scene's chem_mat_mumps_* options (read by the factor at its first factorisation, inside
+    a step) configure it; they used to be in the database only while the TS/KSP read its own."""
+    if scheme == "cn":  # the models and degrees of the tests above: no extra compile
+        model, degree = Telegraph(gamma=1.0, alpha=0.0), 2
+    else:
+        model, degree = FitzHughNagumo(gamma=0.2, nu=-0.01, kappa=1e-4, eps=1e-8), 1
+    chem = SurfaceChemistry(sphere_p2.mesh, model, dt=0.01, degree=degree, scheme=scheme,
+                            petsc_options={"mat_mumps_icntl_14": 45})
+    chem.set_initial(lambda x: x[2])
+    chem.step()
+    assert _factor(chem).getMumpsIcntl(14) == 45
