@@ -174,6 +174,10 @@ def _check_params(kind: str, size: float, order: int, geometry: dict) -> dict[st
         smin = math.sqrt(_area(kind, p) / (0.433 * MAX_TRIANGLES))
         raise ValueError(f"size={size!r} is too small for this {kind}: about {cells:.2g} triangles "
                          f"(at most {MAX_TRIANGLES:.0e}); need size >= {smin:.3g}")
+    if cells < MIN_TRIANGLES:
+        smax = math.sqrt(_area(kind, p) / (0.433 * MIN_TRIANGLES))
+        raise ValueError(f"size={size!r} is too large for this {kind}: about {cells:.2g} triangles "
+                         f"(at least {MIN_TRIANGLES}); need size <= {smax:.3g}")
     p["size"] = float(size)
     p["order"] = int(order)  # int so it can be used as a degree directly
     return p
@@ -181,6 +185,9 @@ def _check_params(kind: str, size: float, order: int, geometry: dict) -> dict[st
 
 # a typo'd size (1e-5 for 1e-2) would otherwise make gmsh run out of the machine's memory
 MAX_TRIANGLES = 3e6
+# below this gmsh still meshes (each face or patch with a few triangles), but no field or
+# profile on it means anything, and the meridian bins of the shape output come out empty
+MIN_TRIANGLES = 16
 
 
 def _area(kind: str, p: dict[str, float]) -> float:

@@ -111,13 +111,22 @@ def symmetry_lost(profile: dict, limit: float = ASYMMETRY_LIMIT) -> tuple[float,
 def mean_curvature_radius(rho: np.ndarray, z: np.ndarray, window: int = 7) -> np.ndarray:
     """r_H = 1/H of the surface of revolution through the profile points (ρ_i, z_i), ordered
     from the origin's pole to the opposite one; derivatives by Savitzky–Golay (cubic) in the
-    arc length, which smooths the scatter of the binned nodes."""
+    arc length, which smooths the scatter of the binned nodes. Bins without a node (NaN, on a
+    mesh coarse for its bin count) are skipped and get the value interpolated from their
+    neighbours; NaN everywhere when fewer than 5 bins have nodes."""
+    ok = np.isfinite(rho) & np.isfinite(z)
+    if not ok.all():
+        idx = np.arange(len(rho))
+        if ok.sum() < 5:
+            return np.full(len(rho), np.nan)
+        return np.interp(idx, idx[ok], mean_curvature_radius(rho[ok], z[ok], window))
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(rho), np.diff(z)))])
     ds = s[-1] / (len(s) - 1)
     # resample uniformly in s, then differentiate
     su = np.linspace(0.0, s[-1], len(s))
     R, Z = np.interp(su, s, rho), np.interp(su, s, z)
     w = max(5, window | 1)
+    w = min(w, len(s) - (1 - len(s) % 2))  # savgol's window fits the profile (odd, >= 5 here)
     R1, Z1 = (savgol_filter(a, w, 3, deriv=1, delta=ds, mode="interp") for a in (R, Z))
     R2, Z2 = (savgol_filter(a, w, 3, deriv=2, delta=ds, mode="interp") for a in (R, Z))
     norm = np.hypot(R1, Z1)

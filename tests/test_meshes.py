@@ -316,6 +316,7 @@ def test_triangle_estimate_matches_gmsh(sphere_p1):
         (("prism",), {"size": 0.2, "rounding": 0.3}, "rounding"),
         (("ellipsoid",), {"size": 0.2, "c": 0.0}, "c"),
         (("sphere",), {"size": 1e-5}, "size"),  # ~3e11 triangles: refused before gmsh starts
+        (("sphere",), {"size": 5.0}, "size"),   # ~1 triangle: a mesh on which nothing means anything
     ],
 )
 def test_invalid_arguments(args, kwargs, name):

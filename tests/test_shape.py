@@ -17,6 +17,18 @@ def test_mean_curvature_radius_of_sphere_and_spheroid():
     assert r[100] == pytest.approx(2 / (1 / a + a / b**2), rel=5e-3)
 
 
+def test_mean_curvature_radius_skips_empty_bins():
+    """A coarse mesh leaves some meridian bins without a node (NaN): they are interpolated, not
+    fed to the filter (which raised on them: a walking sphere at mesh.size=30 crashed)."""
+    s = np.linspace(0, np.pi, 16)
+    rho, z = 2 * np.sin(s), 2 * np.cos(s)
+    rho[[5, 6, 12]] = z[[5, 6, 12]] = np.nan
+    r = shape.mean_curvature_radius(rho, z)
+    # 13 bins with nodes: the ends are as far off as a full 13-bin profile's (0.25)
+    assert np.all(np.isfinite(r)) and np.max(np.abs(r[4:-2] - 2)) < 0.1 and np.max(np.abs(r - 2)) < 0.3
+    assert np.all(np.isnan(shape.mean_curvature_radius(rho[2:7], z[2:7])))  # 3 bins with nodes
+
+
 def test_profile_of_the_undeformed_sphere(sphere_p2, comm):
     from dolfinx import fem
     V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 2, (3,)))
