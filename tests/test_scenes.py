@@ -40,6 +40,17 @@ def test_bad_overrides_name_the_key(override, match):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("scene, override, match", [
+    ("starfish", "shell.h=0.6", r"shell.h: 0.6 out of range for this sphere \(smallest length 1\); a thin shell needs h <= 0.5"),
+    ("walking-prism", "mesh.length=4", r"shell.h: 2.1 out of range for this prism \(smallest length 4\)"),
+])
+def test_thick_shell_refused(scene, override, match):
+    with pytest.raises(InputError, match=match) as e:
+        scenes.load(scene, [override])
+    assert "\n" not in str(e.value)
+    scenes.load(scene, [override.replace("0.6", "0.5").replace("=4", "=4.2")])  # at the bound: accepted
+
+
 def test_overrides_are_typed():
     s = scenes.load("telegraph-sphere", ["time.t_end=0.5", "chemistry.origin=[0, 0, 1]", "chemistry.scheme=leapfrog"])
     assert math.isclose(s.time.t_end, 0.5) and s.chemistry.origin == [0, 0, 1] and s.chemistry.scheme == "leapfrog"
