@@ -222,7 +222,10 @@ class OutputSection(Section):
 
     def validate(self) -> None:
         allowed = ("c", "v", "w", "u", "p")
-        if not isinstance(self.fields, list) or any(f not in allowed for f in self.fields):
+        if not isinstance(self.fields, list):
+            raise InputError(f"output.fields: expected a list of field names (e.g. [\"c\", \"u\"]), got {self.fields!r}; "
+                             f"allowed entries: {', '.join(allowed)}")
+        if any(f not in allowed for f in self.fields):
             raise InputError(f"output.fields: {self.fields!r}; allowed entries: {', '.join(allowed)}")
 
 

@@ -27,6 +27,7 @@ def test_builtin_scenes_validate():
     ("chemistry.origin=[1, 2]", r"chemistry.origin: expected a named point or \[x, y, z\]"),
     ("output.fields=['c', 'w']", r"output.fields: 'w' is not a field of the telegraph model"),
     ("output.every=0", r"output.every: 0 out of range; must be >= 1"),
+    ("output.fields=c", r"output.fields: expected a list of field names"),
     ("time.dt=nan", r"time.dt: must be finite"),
     ("time.checkpoint_every=5", r"time.checkpoint_every: checkpoints .* are for coupled scenes"),
     ("petsc.snes_rtol=1e-8", r"petsc.snes_rtol: options go to a solver by their prefix: chem_"),
