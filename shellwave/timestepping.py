@@ -330,7 +330,8 @@ class IMEXBDF2:
         if reason < 0:
             raise SolverError(f"IMEX step failed at t={self.t:.6g}: KSP {_reason_name(PETSc.KSP.ConvergedReason, reason)}")
         if not np.isfinite(self.x.norm()):
-            raise SolverError(f"IMEX step produced a non-finite state at t={self.t + dt:.6g}")
+            raise SolverError(f"IMEX step produced a non-finite state at t={self.t + dt:.6g}: the explicit "
+                              f"reaction is unstable at dt={dt:g}; reduce time.dt")
         self.t += dt
         self.steps += 1
         fem_petsc.assign(self.x, self.y)

@@ -176,3 +176,14 @@ def test_factor_options_reach_the_chemistry_lu(sphere_p2, scheme):
     chem.set_initial(lambda x: x[2])
     chem.step()
     assert _factor(chem).getMumpsIcntl(14) == 45
+
+
+def test_unstable_imex_step_says_so(sphere_p2):
+    """A step far beyond the explicit reaction's bound blows up; it stops with a reason that names
+    the fix instead of writing the overflow (the model of the test above: no extra compile)."""
+    model = FitzHughNagumo(gamma=0.2, nu=-0.01, kappa=1e-4, eps=1e-8)
+    chem = SurfaceChemistry(sphere_p2.mesh, model, dt=50.0, degree=1, scheme="imex")
+    chem.set_initial(lambda x: (x[2] > 0.8).astype(float))
+    with pytest.raises(SolverError, match="unstable at dt=50; reduce time.dt"):
+        for _ in range(40):
+            chem.step()
