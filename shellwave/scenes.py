@@ -430,7 +430,9 @@ BUILTIN["starfish"] = _scene(
     coupling={"start_steps": 1})
 BUILTIN["ascidian"] = _scene(
     "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
-    "h/R = 0.05), one crossing", _OOCYTE,
+    "h/R = 0.05), one crossing; in MODEL.md's material form the shell buckles off axis at t ≈ 1.1 and "
+    "the run stops at t ≈ 2.2 where elements fold (README 'Coupled runs'); coupling.mode=insensitive "
+    "runs the crossing", _OOCYTE,
     shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0, "viscosity": 1e-3})
 
 _FACETED = {
