@@ -15,7 +15,7 @@ $(STAMP): requirements.txt pyproject.toml scripts/setup-venv.sh
 	@bash scripts/setup-venv.sh
 
 demo: $(STAMP)
-	$(VENV)/bin/shellwave run
+	$(VENV)/bin/shellwave run --plot
 
 test: test-serial test-parallel
 

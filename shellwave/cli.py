@@ -3,6 +3,7 @@
     shellwave run [SCENE|FILE] [--set section.key=value ...] [--out DIR] [-- PETSc options]
     shellwave run --resume DIR [--set time.t_end=T]   (continue, or extend a finished run)
     shellwave scenes
+    shellwave plot DIR [-o PNG] [--overwrite]        (overview figure of a finished run)
     shellwave mesh KIND --size H [--order 2] [--R ...] -o meshes/NAME.msh
     shellwave verify [CASE ...] [--list] [--level test|full] [--json FILE] [--report DIR]
 
@@ -50,6 +51,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out folder")
     r.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the run in DIR from its last checkpoint (same number of ranks)")
+    r.add_argument("--plot", action="store_true", help="draw DIR/overview.png when the run has finished")
+
+    pl = sub.add_parser("plot", help="draw the overview figure of a finished run")
+    pl.add_argument("run", help="a run folder (with summary.json)")
+    pl.add_argument("-o", "--output", default=None, help="PNG path (default: RUN/overview.png)")
+    pl.add_argument("--overwrite", action="store_true")
 
     sub.add_parser("scenes", help="list the built-in scenes")
 
@@ -105,6 +112,10 @@ def main(argv: list[str] | None = None) -> int:
                 _warn_unused(petsc_opts, comm)
             if comm.rank == 0:
                 print(f"output: {out}")
+            if args.plot:
+                _plot(out, None, overwrite=False, comm=comm)
+        elif args.command == "plot":
+            _plot(args.run, args.output, overwrite=args.overwrite, comm=comm)
         elif args.command == "scenes":
             from shellwave import scenes
             if comm.rank == 0:
@@ -159,6 +170,24 @@ def _warn_unused(petsc_opts: dict[str, str], comm) -> None:
     if unused and comm.rank == 0:
         print(f"shellwave: warning: PETSc option(s) {' '.join('-' + k for k in unused)} not used by any solver "
               "(misspelt, or for a solver this scene does not build; prefixes: chem_, shell_)", file=sys.stderr)
+
+
+def _plot(run, png, *, overwrite: bool, comm) -> None:
+    """Rank 0 draws; an input error there reaches every rank (all exit with status 2)."""
+    from shellwave.errors import InputError
+
+    err = path = None
+    if comm.rank == 0:
+        from shellwave import plots
+        try:
+            path, _ = plots.overview(run, png, overwrite=overwrite)
+        except InputError as e:
+            err = str(e)
+    err = comm.bcast(err, root=0)
+    if err:
+        raise InputError(err)
+    if comm.rank == 0:
+        print(f"figure: {path}")
 
 
 def _mesh(args, comm) -> None:

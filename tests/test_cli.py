@@ -132,11 +132,15 @@ def test_coupled_scene_one_and_two_ranks_agree(tmp_path):
     res = {}
     for n in (1, 2):
         out = tmp_path / f"np{n}"
-        r = run_cli("run", *tiny, "--out", str(out), np=n)
+        r = run_cli("run", *tiny, "--out", str(out), *(["--plot"] if n == 2 else []), np=n)
         assert r.returncode == 0, r.stderr
         res[n] = (json.loads((out / "summary.json").read_text()),
                   np.loadtxt(out / "shape.csv", delimiter=",", skiprows=1))
     assert res[2][0]["ranks"] == 2
+    # --plot on 2 ranks: rank 0 draws; drawing it again is refused (nothing overwritten)
+    assert f"figure: {tmp_path / 'np2' / 'overview.png'}" in r.stdout and (tmp_path / "np2" / "overview.png").is_file()
+    r = run_cli("plot", str(tmp_path / "np2"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "exists; pass --overwrite" in r.stderr
     for key in ("max_c_final", "volume_rel_error_max"):
         assert abs(res[1][0]["diagnostics"][key] - res[2][0]["diagnostics"][key]) < 1e-10, key
     # total c, volume error, centroid, max |u| (the asymmetry column is a max over nodes: also equal)

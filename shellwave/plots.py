@@ -1,0 +1,155 @@
+"""One overview figure of a finished run, drawn from its own output files (serial, no solver).
+
+    shellwave plot results/starfish-001            # -> results/starfish-001/overview.png
+    shellwave run --plot                           # run, then draw it (``make demo``)
+
+Panels, each only where the run wrote the file it needs: first arrival of the wave against
+the distance from the origin (arrival.h5; great-circle distance on a sphere, else the chord),
+max c over time (diagnostics.csv), the kymograph of the mean-curvature radius along the
+meridian (kymograph.csv), the volume error and largest displacement (shape.csv), and for a
+shell on the ground the distance walked and normal force / weight (locomotion.csv).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from shellwave.errors import InputError
+
+
+def _csv(path: Path) -> tuple[list[str], np.ndarray] | None:
+    if not path.is_file():
+        return None
+    with path.open() as f:
+        head = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return (head, data) if data.size else None
+
+
+def _distance(X: np.ndarray, summary: dict) -> tuple[np.ndarray, str]:
+    p0 = np.asarray(summary["chemistry"]["origin"], float)
+    mesh = summary.get("mesh", {})
+    if mesh.get("kind") == "sphere":
+        R = float(mesh.get("params", {}).get("R", np.linalg.norm(p0)))
+        cos = (X @ p0) / (np.linalg.norm(X, axis=1) * np.linalg.norm(p0))
+        return R * np.arccos(np.clip(cos, -1.0, 1.0)), "great-circle distance from the origin"
+    return np.linalg.norm(X - p0, axis=1), "distance from the origin (chord)"
+
+
+def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool = False) -> tuple[Path, list[str]]:
+    """Draw ``png`` (default RUN/overview.png) from the files of the finished run in ``run``;
+    returns its path and the panels drawn."""
+    run = Path(run)
+    summary_path = run / "summary.json"
+    if not summary_path.is_file():
+        raise InputError(f"plot: '{run}' is not a finished run (no summary.json)")
+    png = Path(png) if png else run / "overview.png"
+    if png.suffix != ".png":
+        raise InputError(f"--output: '{png}' must end in .png")
+    if png.exists() and not overwrite:
+        raise InputError(f"--output: '{png}' exists; pass --overwrite to replace it")
+    summary = json.loads(summary_path.read_text())
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from shellwave.io import read_series
+
+    panels = []
+    if (run / "arrival.h5").is_file():
+        X, _, values = read_series(run / "arrival.h5", "arrival_crossing")
+        a = values[-1].ravel()
+        d, label = _distance(X, summary)
+        ok = np.isfinite(a) & (a >= 0)  # never reached: -1
+        panels.append(("arrival", (d[ok], a[ok], label)))
+    if (diag := _csv(run / "diagnostics.csv")) is not None:
+        panels.append(("max_c", diag))
+    if (kymo := _csv(run / "kymograph.csv")) is not None and len(kymo[1]) > 1:
+        panels.append(("kymograph", kymo))
+    if (shape := _csv(run / "shape.csv")) is not None:
+        panels.append(("shape", shape))
+    if (loco := _csv(run / "locomotion.csv")) is not None:
+        panels.append(("walking", loco))
+    if (run / "fields.h5").is_file():
+        import h5py
+        with h5py.File(run / "fields.h5", "r") as f:
+            has_u = "u" in f.get("Function", {})
+        if has_u:
+            panels.append(("outline", read_series(run / "fields.h5", "u")))
+
+    n = len(panels)
+    cols = 2 if n == 4 else min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.8 * cols, 3.8 * rows), squeeze=False)
+    for ax, (kind, data) in zip(axes.flat, panels):
+        if kind == "arrival":
+            d, a, label = data
+            ax.plot(d, a, ".", ms=2)
+            ax.set(xlabel=label, ylabel="first arrival time (c = threshold)", title="wave front")
+        elif kind == "max_c":
+            head, v = data
+            ax.plot(v[:, 0], v[:, head.index("max_c")])
+            ax.set(xlabel="t", ylabel="max c", title="activation")
+        elif kind == "kymograph":
+            head, v = data
+            nb = v.shape[1] - 1
+            theta = (np.arange(nb) + 0.5) / nb
+            r = v[:, 1:]
+            im = ax.pcolormesh(theta, v[:, 0], r, shading="auto", cmap="viridis",
+                               vmin=np.nanpercentile(r, 2), vmax=np.nanpercentile(r, 98))
+            fig.colorbar(im, ax=ax, label="r_H")
+            ax.set(xlabel="reference polar angle θ/π from the origin", ylabel="t",
+                   title="radius of mean curvature (kymograph)")
+        elif kind == "shape":
+            head, v = data
+            ax.plot(v[:, 0], v[:, head.index("max_abs_u")], label="max |u|")
+            ax.set(xlabel="t", ylabel="max |u|", title="deformation")
+            vol = v[:, head.index("volume_rel_error")]
+            if np.isfinite(vol).any():
+                ax2 = ax.twinx()
+                ax2.plot(v[:, 0], vol, "C1", label="V/V̄ − 1")
+                ax2.set_ylabel("V/V̄ − 1", color="C1")
+        elif kind == "walking":
+            head, v = data
+            ax.plot(v[:, 0], v[:, head.index("distance")])
+            ax.set(xlabel="t", ylabel="distance walked along the wave (ℓ)", title="locomotion")
+            ax2 = ax.twinx()
+            ax2.plot(v[:, 0], v[:, head.index("normal_force_over_weight")], "C1", lw=0.8)
+            ax2.set_ylabel("normal force / weight", color="C1")
+        elif kind == "outline":
+            _outline(ax, *data, np.asarray(summary["chemistry"]["origin"], float),
+                     float(summary.get("mesh", {}).get("h_max", 0.0)))
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    scene = summary.get("scene", {})
+    fig.suptitle(f"{scene.get('name', run.name)}: {summary.get('mesh', {}).get('cells', '?')} cells, "
+                 f"t = 0 … {summary.get('t_final', float('nan')):.4g}", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png, [kind for kind, _ in panels]
+
+
+def _outline(ax, X: np.ndarray, times: list[float], U: list[np.ndarray], p0: np.ndarray, h: float) -> None:
+    """Deformed cross-sections in the plane through the centre, the origin and the z axis (x if
+    the origin is on it), at up to 5 output times: the nodes within h/2 of that plane."""
+    c = 0.5 * (X.min(axis=0) + X.max(axis=0))
+    e1 = p0 - c
+    e1 /= np.linalg.norm(e1)
+    up = np.array([0.0, 0.0, 1.0]) if abs(e1[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e2 = up - (up @ e1) * e1
+    e2 /= np.linalg.norm(e2)
+    n = np.cross(e1, e2)
+    band = np.abs((X - c) @ n) < max(0.5 * h, 1e-12)
+    for i in np.unique(np.linspace(0, len(times) - 1, min(5, len(times))).astype(int)):
+        x = X[band] + U[i][band] - c
+        a, b = x @ e1, x @ e2
+        o = np.argsort(np.arctan2(b, a))
+        ax.plot(np.r_[a[o], a[o][:1]], np.r_[b[o], b[o][:1]], "-", lw=1, label=f"t={times[i]:.3g}")
+    ax.set_aspect("equal")
+    ax.set(xlabel="towards the origin", ylabel="", title="deformed cross-section")
+    ax.legend(fontsize=7)
