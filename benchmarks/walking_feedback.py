@@ -7,7 +7,10 @@ mode the wave period T (summary.json "locomotion"; the default t_end passes the 
 firing, ≈ 280) and the first pulse's speed in the
 reference frame: a least-squares fit of the first 0.5-crossing time (arrival.h5) against the
 polar distance R·θ from the origin, in distance windows that start past the initial pulse
-(3σ = 15) and end where the front is at t ≈ 200 (≈ 40). The period is not a wave property
+(3σ = 15) and end where the front is at t ≈ 200 (≈ 40); and the median local speed 1/|∇a|
+in the same windows, in the reference metric and in the metric the front crossed (the
+deformed surface when the front passed), which separates the stretch of the surface from a
+change of the pulse itself. The period is not a wave property
 here: the origin re-fires at the period of the local FHN limit cycle (275.77 for the scene's
 ν, κ, ε), which the metric cannot change.
 """
@@ -39,6 +42,50 @@ def fit_speed(d: np.ndarray, a: np.ndarray, lo: float, hi: float) -> dict | None
     return {"window": [lo, hi], "nodes": int(m.sum()), "speed": 1.0 / k, "t0": t0, "rms": rms}
 
 
+# P2 triangle (DOLFINx node order: vertices 0-2, then the midpoints of edges 12, 02, 01) split
+# into its 4 sub-triangles, so that the local gradient sees the P2 nodes
+SUBTRIANGLES = ((0, 5, 4), (5, 1, 3), (4, 3, 2), (5, 3, 4))
+
+
+def _series(h5: Path, name: str):
+    X, times, values = read_series(h5, name)
+    return X, np.asarray(times), np.stack(values)
+
+
+def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict:
+    """Median local front speed 1/|∇a| per distance window, with the gradient of the arrival
+    time a taken per sub-triangle in the reference metric and, where the run wrote u, in the
+    metric the front crossed: the deformed triangle at the time the front passed it (u
+    interpolated between outputs at the mean arrival of its nodes)."""
+    import h5py
+
+    with h5py.File(run / "arrival.h5", "r") as f:
+        T = f["Mesh/mesh/topology"][:]
+    if T.shape[1] != 6:
+        return {}
+    tris = np.concatenate([T[:, list(t)] for t in SUBTRIANGLES])
+    x = {"reference": X[tris]}
+    has_u = (run / "fields.h5").is_file() and "u" in h5py.File(run / "fields.h5", "r").get("Function", {})
+    if has_u:
+        _, times, U = _series(run / "fields.h5", "u")
+        te = np.clip(a[tris].mean(axis=1), times[0], times[-1])
+        k = np.clip(np.searchsorted(times, te) - 1, 0, len(times) - 2)
+        w = ((te - times[k]) / (times[k + 1] - times[k]))[:, None, None]
+        rows = np.arange(len(k))[:, None]
+        x["at passage"] = X[tris] + (1 - w) * U[k][rows, tris] + w * U[k + 1][rows, tris]
+    ok = (a[tris] > 0).all(axis=1)
+    dt = d[tris].mean(axis=1)
+    out = {}
+    for name, xt in x.items():
+        E = np.stack([xt[:, 1] - xt[:, 0], xt[:, 2] - xt[:, 0]], axis=2)
+        da = np.stack([a[tris[:, 1]] - a[tris[:, 0]], a[tris[:, 2]] - a[tris[:, 0]]], axis=1)
+        c = np.linalg.solve(np.einsum("nki,nkj->nij", E, E), da[..., None])[..., 0]
+        with np.errstate(divide="ignore"):
+            v = 1.0 / np.linalg.norm(np.einsum("nki,ni->nk", E, c), axis=1)
+        out[name] = [float(np.median(v[ok & (dt >= lo) & (dt <= hi)])) for lo, hi in WINDOWS]
+    return out
+
+
 def front_speed(run: Path) -> dict:
     s = json.loads((run / "summary.json").read_text())
     p0 = np.asarray(s["chemistry"]["origin"], float)
@@ -49,7 +96,8 @@ def front_speed(run: Path) -> dict:
     loco = s.get("locomotion") or {}  # a rigid-sphere run (fhn-sphere) has none
     fits = [fit_speed(d, a, lo, hi) for lo, hi in WINDOWS]
     return {"period": loco.get("period"), "firings": loco.get("firing_times"),
-            "reached": float(d[ok].max()) if ok.any() else 0.0, "fits": [f for f in fits if f]}
+            "reached": float(d[ok].max()) if ok.any() else 0.0, "fits": [f for f in fits if f],
+            "local": local_speeds(run, X, a, d)}
 
 
 def main():
@@ -75,12 +123,24 @@ def main():
     if len(runs) != 2:  # e.g. a resolution study of rigid runs
         for r, v in res.items():
             print(r, " ".join(f"{f['window']}: {f['speed']:.4f} (rms {f['rms']:.2f})" for f in v["fits"]))
+            for metric, med in v["local"].items():
+                print(f"  local 1/|grad a|, {metric} metric:", " ".join(f"{list(w)}: {m:.4f}" for w, m in zip(WINDOWS, med)))
         return
     print(json.dumps(res, indent=1))
     (sens, ins) = res.values()
     for fs, fi in zip(sens["fits"], ins["fits"]):
         print(f"window {fs['window']}: speed sensitive {fs['speed']:.4f} (rms {fs['rms']:.2f}), insensitive "
               f"{fi['speed']:.4f} (rms {fi['rms']:.2f}): feedback {100 * (fs['speed'] / fi['speed'] - 1):+.2f} %")
+    # the insensitive pulse runs in the reference metric: that is its own speed
+    sl, il = sens["local"], ins["local"]
+    if "reference" in sl and "reference" in il:
+        for i, w in enumerate(WINDOWS):
+            line = (f"window {list(w)}: median local speed, insensitive {il['reference'][i]:.4f}; sensitive "
+                    f"{sl['reference'][i]:.4f} in the reference metric ({100 * (sl['reference'][i] / il['reference'][i] - 1):+.2f} %)")
+            if "at passage" in sl:
+                line += (f", {sl['at passage'][i]:.4f} in the metric it crossed "
+                         f"({100 * (sl['at passage'][i] / il['reference'][i] - 1):+.2f} %)")
+            print(line)
     if sens["period"] and ins["period"]:
         print(f"period sensitive {sens['period']:.2f}, insensitive {ins['period']:.2f}: frequency "
               f"{100 * (ins['period'] / sens['period'] - 1):+.2f} % with feedback")
