@@ -100,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             from shellwave import scenes, simulation
+            scene = None
             try:
                 if args.resume:
                     if args.scene or args.out:
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
                     scene = scenes.load(args.scene, args.overrides)
                     out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)
             finally:
-                _warn_unused(petsc_opts, comm)
+                _warn_unused(petsc_opts, comm, scene.petsc if scene is not None else {})
             if comm.rank == 0:
                 print(f"output: {out}")
             if args.plot:
@@ -161,15 +162,23 @@ def _interrupted(e: BaseException) -> bool:
     return False
 
 
-def _warn_unused(petsc_opts: dict[str, str], comm) -> None:
-    """PETSc ignores an option no solver asks for (a typo: -shell_snes_rtoll): say so."""
+def _warn_unused(petsc_opts: dict[str, str], comm, scene_opts: dict | None = None) -> None:
+    """PETSc ignores an option no solver asks for (a typo: -shell_snes_rtoll): say so, for the
+    command line's and for the scene's [petsc] keys (those are in the database only while a
+    solver is set up or solves: timestepping.scoped_options records what was read)."""
     from petsc4py import PETSc
+
+    from shellwave.timestepping import USED_OPTIONS
 
     opts = PETSc.Options()
     unused = [k for k in petsc_opts if not opts.used(k)]
     if unused and comm.rank == 0:
         print(f"shellwave: warning: PETSc option(s) {' '.join('-' + k for k in unused)} not used by any solver "
               "(misspelt, or for a solver this scene does not build; prefixes: chem_, shell_)", file=sys.stderr)
+    unused = [k for k in scene_opts or {} if k not in USED_OPTIONS and k not in petsc_opts]
+    if unused and comm.rank == 0:
+        print(f"shellwave: warning: the scene's [petsc] option(s) {', '.join(unused)} not used by any solver "
+              "(misspelt, or for a solver this scene does not build)", file=sys.stderr)
 
 
 def _plot(run, png, *, overwrite: bool, comm) -> None:

@@ -40,6 +40,11 @@ def _reason_name(cls, reason: int) -> str:
     return str(reason)
 
 
+# every option some solver read while scoped_options had put it in the database: the scene's
+# [petsc] keys that never get here are typos (cli warns, as for the command line's)
+USED_OPTIONS: set[str] = set()
+
+
 @contextmanager
 def scoped_options(prefix: str, options: dict[str, object]):
     """``options`` in the PETSc options database for the duration of the block, except keys
@@ -53,6 +58,8 @@ def scoped_options(prefix: str, options: dict[str, object]):
         yield added
     finally:
         for key in added:
+            if opts.used(prefix + key):
+                USED_OPTIONS.add(prefix + key)
             opts.delValue(prefix + key)
 
 

@@ -94,8 +94,11 @@ def test_petsc_options_after_double_dash(tmp_path):
     b = json.loads((cn / "summary.json").read_text())["diagnostics"]["max_c_final"]
     assert abs(a - b) > 1e-4  # backward Euler damps: the option reached the TS
     table = tmp_path / "table"  # the scene's [petsc] table reaches it alike (it was sent as chem_chem_ts_type)
-    assert run_cli("run", *TINY, "--set", "petsc.chem_ts_type=beuler", "--out", str(table)).returncode == 0
+    r = run_cli("run", *TINY, "--set", "petsc.chem_ts_type=beuler", "--set", "petsc.chem_ts_typo=1", "--out", str(table))
+    assert r.returncode == 0, r.stderr
     assert json.loads((table / "summary.json").read_text())["diagnostics"]["max_c_final"] == a
+    # and its misspelt key is named too (scene options are in the database only while used)
+    assert "the scene's [petsc] option(s) chem_ts_typo not used" in r.stderr and "chem_ts_type" not in r.stderr
 
 
 def test_mesh_command_roundtrip(tmp_path):
