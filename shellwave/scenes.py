@@ -182,7 +182,10 @@ class GroundSection(Section):
     height: Any = field(default="auto", metadata={"any": True})
     rho: float = _spec(0.01, lo=0.0, lo_open=True)
     g: float = _spec(0.5, lo=0.0, lo_open=True)
-    stiffness: float = _spec(1e3, lo=1.0, hi=1e8)
+    # above 1e6 the softplus width h/(4 stiffness) is a kink that Newton crawls through (measured,
+    # walking-sphere at mesh.size=9, 256 cells: settled in 57 s at 1e5, 204 s at 1e6; at 1e8 still
+    # settling after 900 s at 77 % of the weight); 1e6 sinks a plate by 1e-6 h
+    stiffness: float = _spec(1e3, lo=1.0, hi=1e6)
     friction: float = _spec(1.0, lo=0.0, hi=10.0)
     slip: float = _spec(1e-4, lo=1e-8, hi=1.0)
 
