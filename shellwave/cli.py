@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             if comm.rank == 0:
                 print(f"output: {out}")
             if args.plot:
-                _plot(out, None, overwrite=False, comm=comm)
+                _plot(out, None, overwrite=args.overwrite, comm=comm)  # --overwrite: the run replaced the rest
         elif args.command == "plot":
             _plot(args.run, args.output, overwrite=args.overwrite, comm=comm)
         elif args.command == "scenes":
