@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             if comm.rank == 0:
                 print(f"output: {out}")
             if args.plot:
-                _plot(out, None, overwrite=args.overwrite, comm=comm)  # --overwrite: the run replaced the rest
+                # the run replaced (--overwrite) or extended (--resume) what an earlier figure showed
+                _plot(out, None, overwrite=args.overwrite or bool(args.resume), comm=comm)
         elif args.command == "plot":
             _plot(args.run, args.output, overwrite=args.overwrite, comm=comm)
         elif args.command == "scenes":
