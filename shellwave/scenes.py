@@ -75,11 +75,11 @@ def _check(section: str, f, value):
     if md.get("choices") is not None and value not in md["choices"]:
         raise InputError(f"{key}: '{value}' is not one of {', '.join(repr(c) if c == '' else c for c in md['choices'])}")
     lo, hi = md.get("lo"), md.get("hi")
-    if lo is not None and (value < lo or (md.get("lo_open") and value == lo)):
-        rng = f"{'>' if md.get('lo_open') else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
+    below = lo is not None and (value < lo or (md.get("lo_open") and value == lo))
+    if below or (hi is not None and value > hi):  # the whole allowed range, whichever side was crossed
+        rng = " and ".join(([f"{'>' if md.get('lo_open') else '>='} {lo}"] if lo is not None else [])
+                           + ([f"<= {hi}"] if hi is not None else []))
         raise InputError(f"{key}: {value} out of range; must be {rng}")
-    if hi is not None and value > hi:
-        raise InputError(f"{key}: {value} out of range; must be <= {hi}")
     return value
 
 

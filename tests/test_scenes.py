@@ -17,7 +17,7 @@ def test_builtin_scenes_validate():
 @pytest.mark.parametrize("override, match", [
     ("mesh.kind=torus", r"mesh.kind: 'torus' is not one of"),
     ("mesh.size=-1", r"mesh.size: -1.0 out of range; must be > 0"),
-    ("mesh.order=3", r"mesh.order: 3 out of range; must be <= 2"),
+    ("mesh.order=3", r"mesh.order: 3 out of range; must be >= 1 and <= 2"),
     ("mesh.colour=1", r"mesh.colour: unknown key; allowed:"),
     ("time.dt='fast'", r"time.dt: expected a number"),
     ("time.dt=5.0", r"time.dt: 5.0 must be <= time.t_end"),
