@@ -30,12 +30,23 @@ def _csv(path: Path) -> tuple[list[str], np.ndarray] | None:
 
 
 def _distance(X: np.ndarray, summary: dict) -> tuple[np.ndarray, str]:
+    """Distance of the nodes X from the run's origin on its reference surface, as the run's
+    initial data measured it (shellwave.geodesics: great circle on a sphere, exact geodesic on a
+    sharp cube or prism), else the chord."""
+    from types import SimpleNamespace
+
+    from shellwave.geodesics import distance_function, resolve_method
+    from shellwave.meshes import _DEFAULTS
+
     p0 = np.asarray(summary["chemistry"]["origin"], float)
     mesh = summary.get("mesh", {})
-    if mesh.get("kind") == "sphere":
-        R = float(mesh.get("params", {}).get("R", np.linalg.norm(p0)))
-        cos = (X @ p0) / (np.linalg.norm(X, axis=1) * np.linalg.norm(p0))
-        return R * np.arccos(np.clip(cos, -1.0, 1.0)), "great-circle distance from the origin"
+    kind = mesh.get("kind")
+    if kind in _DEFAULTS:
+        surface = SimpleNamespace(kind=kind, params={**_DEFAULTS[kind], **mesh.get("params", {})})
+        method = resolve_method(surface, "auto")
+        if method != "euclidean":
+            label = "great-circle" if kind == "sphere" else "geodesic"
+            return distance_function(surface, p0, method)(X.T), f"{label} distance from the origin"
     return np.linalg.norm(X - p0, axis=1), "distance from the origin (chord)"
 
 

@@ -33,3 +33,17 @@ def test_rigid_run_overview_and_bad_input(tmp_path):
         plots.overview(tmp_path)
     with pytest.raises(InputError, match="must end in .png"):
         plots.overview(out, tmp_path / "fig.pdf")
+
+
+def test_arrival_distance_is_the_geodesic_one():
+    """On a sharp cube the arrival panel uses the exact geodesic distance, as the run's initial
+    data does: from the centre of the top face of the unit cube to the middle of a side face's
+    far edge, unfolded, 0.5 + 1 = 1.5 (the chord is √(0.5² + 1²) = 1.12)."""
+    import numpy as np
+    summary = {"chemistry": {"origin": [0.0, 0.0, 0.5]}, "mesh": {"kind": "cube", "params": {"L": 1.0}}}
+    d, label = plots._distance(np.array([[0.5, 0.0, -0.5], [0.0, 0.0, 0.5]]), summary)
+    assert np.allclose(d, [1.5, 0.0]) and label.startswith("geodesic")
+    summary["mesh"] = {"kind": "sphere", "params": {"R": 2.0}}
+    summary["chemistry"]["origin"] = [0.0, 0.0, 2.0]
+    d, label = plots._distance(np.array([[2.0, 0.0, 0.0]]), summary)
+    assert np.allclose(d, [np.pi]) and label.startswith("great-circle")
