@@ -47,11 +47,6 @@ def fit_speed(d: np.ndarray, a: np.ndarray, lo: float, hi: float) -> dict | None
 SUBTRIANGLES = ((0, 5, 4), (5, 1, 3), (4, 3, 2), (5, 3, 4))
 
 
-def _series(h5: Path, name: str):
-    X, times, values = read_series(h5, name)
-    return X, np.asarray(times), np.stack(values)
-
-
 def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict:
     """Median local front speed 1/|∇a| per distance window, with the gradient of the arrival
     time a taken per sub-triangle in the reference metric and, where the run wrote u, in the
@@ -65,9 +60,13 @@ def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict
         return {}
     tris = np.concatenate([T[:, list(t)] for t in SUBTRIANGLES])
     x = {"reference": X[tris]}
-    has_u = (run / "fields.h5").is_file() and "u" in h5py.File(run / "fields.h5", "r").get("Function", {})
+    has_u = False
+    if (run / "fields.h5").is_file():
+        with h5py.File(run / "fields.h5", "r") as f:
+            has_u = "u" in f.get("Function", {})
     if has_u:
-        _, times, U = _series(run / "fields.h5", "u")
+        _, times, U = read_series(run / "fields.h5", "u")
+        times, U = np.asarray(times), np.stack(U)
         te = np.clip(a[tris].mean(axis=1), times[0], times[-1])
         k = np.clip(np.searchsorted(times, te) - 1, 0, len(times) - 2)
         w = ((te - times[k]) / (times[k + 1] - times[k]))[:, None, None]

@@ -4,7 +4,7 @@
     shellwave run --plot                           # run, then draw it (``make demo``)
 
 Panels, each only where the run wrote the file it needs: first arrival of the wave against
-the distance from the origin (arrival.h5; great-circle distance on a sphere, else the chord),
+the distance from the origin (arrival.h5; measured as the run's initial data was),
 max c over time (diagnostics.csv), the kymograph of the mean-curvature radius along the
 meridian (kymograph.csv), the volume error and largest displacement (shape.csv), and for a
 shell on the ground the distance walked and normal force / weight (locomotion.csv).
@@ -36,16 +36,15 @@ def _distance(X: np.ndarray, summary: dict) -> tuple[np.ndarray, str]:
     from types import SimpleNamespace
 
     from shellwave.geodesics import distance_function, resolve_method
-    from shellwave.meshes import _DEFAULTS
+    from shellwave.meshes import KINDS
 
     p0 = np.asarray(summary["chemistry"]["origin"], float)
     mesh = summary.get("mesh", {})
-    kind = mesh.get("kind")
-    if kind in _DEFAULTS:
-        surface = SimpleNamespace(kind=kind, params={**_DEFAULTS[kind], **mesh.get("params", {})})
+    if mesh.get("kind") in KINDS:  # summary.json's params: the Surface's, defaults filled in
+        surface = SimpleNamespace(kind=mesh["kind"], params=mesh.get("params", {}))
         method = resolve_method(surface, "auto")
         if method != "euclidean":
-            label = "great-circle" if kind == "sphere" else "geodesic"
+            label = "great-circle" if surface.kind == "sphere" else "geodesic"
             return distance_function(surface, p0, method)(X.T), f"{label} distance from the origin"
     return np.linalg.norm(X - p0, axis=1), "distance from the origin (chord)"
 

@@ -310,8 +310,9 @@ def from_dict(data: dict) -> Scene:
         if scheme not in schemes.ERROR_CONSTANTS:
             raise InputError(f"time.adaptive: needs chemistry.scheme one of {', '.join(schemes.ERROR_CONSTANTS)} "
                              f"(the scene's is '{scheme}', which takes fixed steps)")
+    mesh = MeshSection.from_dict(data.get("mesh", {}))
     if has_shell:
-        _check_thin(shell, MeshSection.from_dict(data.get("mesh", {})))
+        _check_thin(shell, mesh)
     if "ground" in data:
         if shell.pins == "auto":
             raise InputError("shell.pins: 'auto' pins the shell in place; a shell on the ground needs pins = 'none'")
@@ -324,7 +325,7 @@ def from_dict(data: dict) -> Scene:
         if coupling.mode != "sensitive":
             raise InputError("coupling.wave_form: 'conservative' needs coupling.mode = 'sensitive'")
     return Scene(name=name, description=str(data.get("description", "")),
-                 mesh=MeshSection.from_dict(data.get("mesh", {})), chemistry=chem,
+                 mesh=mesh, chemistry=chem,
                  time=tsec, output=out,
                  petsc={str(k): v for k, v in petsc.items()},
                  shell=shell,
