@@ -44,6 +44,7 @@ import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from dolfinx import fem
@@ -249,12 +250,15 @@ class CoupledShell:
             limit = max(limit, 0.5 * self._refresh_cost / self._iter_cost)
         return limit
 
-    def _chord_test(self, snes, its, norms):
+    def _chord_test(self, snes, its, norms, budget: bool = True):
         """SNES convergence test of a chord attempt: PETSc's default test (rtol, atol, max_it)
         plus a budget. A chord that will not converge within the refresh limit (rate from its
         last two iterations) leads to a refresh after the solve anyway, so when more than 3
         iterations are still to go it stops now and the fresh Jacobian does the rest
-        (measured on the starfish: chords of 13–30 iterations where a fresh Jacobian takes 2–4)."""
+        (measured on the starfish: chords of 13–30 iterations where a fresh Jacobian takes 2–4).
+        Without ``budget`` (a fresh-but-frozen Jacobian, followed only by Newton) it stops only
+        a chord that diverges: ‖F‖ not lower than two iterations before (measured on the
+        starfish's refocusing: such chords ran 4–15 iterations on to an overflow)."""
         R = PETSc.SNES.ConvergedReason
         fnorm = norms[2]
         rtol, atol, _, max_it = snes.getTolerances()
@@ -275,6 +279,8 @@ class CoupledShell:
             return R.CONVERGED_FNORM_RELATIVE
         if its >= max_it:
             return R.DIVERGED_MAX_IT
+        if its >= 2 and not budget:
+            return R.DIVERGED_DTOL if f[-1] >= f[-3] else R.ITERATING
         if its >= 2:
             rho = math.sqrt(f[-1] / f[-3])  # two steps: chord residuals alternate
             target = max(rtol * f[0], atol)
@@ -310,7 +316,8 @@ class CoupledShell:
             if sh.u_prev is not None:
                 sh.u_prev.x.array[:] = u_start
             self._chord_slow = None
-            sh.snes.setConvergenceTest(self._chord_test if how == "chord" else "default")
+            test = {"chord": self._chord_test, "fresh": partial(self._chord_test, budget=False)}
+            sh.snes.setConvergenceTest(test.get(how, "default"))
             newton_ls = self._newton_ls if how.startswith("newton") else None
             if newton_ls:
                 ls = sh.snes.getLineSearch()

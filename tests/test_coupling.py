@@ -215,6 +215,11 @@ def test_chord_budget_stops_a_slow_chord(starfish_run, comm):
     nearly = [1.0, 0.3, 0.09, 0.027]  # rate 0.3: converges at 6 < 10, so it goes on
     assert run(nearly) == [R.ITERATING] * 4 and cs._chord_slow is None
     assert run([1.0, float("nan")])[-1] == R.DIVERGED_FUNCTION_NANORINF
+    # a fresh-but-frozen Jacobian (no budget): a slow chord goes on, a diverging one stops
+    fresh = [cs._chord_test(snes, k, (0.0, 0.0, f), budget=False) for k, f in enumerate(slow + [0.5])]
+    assert fresh == [R.ITERATING] * 4
+    fresh = [cs._chord_test(snes, k, (0.0, 0.0, f), budget=False) for k, f in enumerate([1.0, 0.5, 1.2])]
+    assert fresh == [R.ITERATING] * 2 + [R.DIVERGED_DTOL]
 
 
 def test_predictor_backoff_after_only_the_last_state_converged(starfish_run, comm, monkeypatch):
