@@ -86,6 +86,23 @@ _DEFAULTS: dict[str, dict[str, float]] = {
     "strip": {"length": 12.0, "b": 1.0},
     "annulus": {"Ri": 6.0, "Ro": 10.0},
 }
+
+
+def smallest_length(kind: str, geometry: dict[str, float]) -> float:
+    """The surface's smallest length (radius, side, width), ``geometry`` over the kind's defaults:
+    the scale a shell's thickness must be small against."""
+    g = {**_DEFAULTS[kind], **geometry}
+    if kind == "ellipsoid":
+        return min(g["a"], g["b"], g["c"])
+    if kind == "prism":
+        return min(g["a"], g["length"])
+    if kind == "strip":
+        return min(g["b"], g["length"])
+    if kind == "annulus":
+        return g["Ro"] - g["Ri"]
+    return g["L"] if kind == "cube" else g["R"]
+
+
 # Named points that belong to one of two coincident edges (their nodes are not shared).
 POINT_EDGES: dict[str, dict[str, str]] = {
     "annulus": {"tip_inner": "slit_loaded", "tip_outer": "slit_loaded"},

@@ -19,7 +19,7 @@ from typing import Any
 
 from shellwave import schemes
 from shellwave.errors import InputError
-from shellwave.meshes import _DEFAULTS as _GEOMETRY_DEFAULTS, KINDS
+from shellwave.meshes import KINDS, smallest_length
 
 
 def _spec(default, *, lo=None, hi=None, choices=None, lo_open=False, doc=""):
@@ -333,20 +333,6 @@ def from_dict(data: dict) -> Scene:
                  ground=GroundSection.from_dict(data["ground"]) if "ground" in data else None)
 
 
-def _smallest_length(m: MeshSection) -> float:
-    """The surface's smallest length (radius, side, width) that the thickness must be small against."""
-    g = {**_GEOMETRY_DEFAULTS[m.kind], **m.geometry()}
-    if m.kind == "ellipsoid":
-        return min(g["a"], g["b"], g["c"])
-    if m.kind == "prism":
-        return min(g["a"], g["length"])
-    if m.kind == "strip":
-        return min(g["b"], g["length"])
-    if m.kind == "annulus":
-        return g["Ro"] - g["Ri"]
-    return g["L"] if m.kind == "cube" else g["R"]
-
-
 # Koiter's model needs h small against the radii of curvature and the in-plane size; the
 # built-in scenes have h/ℓ <= 0.084 (walking sphere)
 THIN = 0.5
@@ -355,7 +341,7 @@ THIN = 0.5
 def _check_thin(shell: "ShellSection", m: MeshSection) -> None:
     if m.file:
         return  # the file's size is not known before it is read
-    ell = _smallest_length(m)
+    ell = smallest_length(m.kind, m.geometry())
     if shell.h > THIN * ell:
         raise InputError(f"shell.h: {shell.h:g} out of range for this {m.kind} (smallest length {ell:g}); "
                          f"a thin shell needs h <= {THIN:g} × {ell:g} = {THIN * ell:g}")

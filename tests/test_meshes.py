@@ -566,3 +566,11 @@ def test_read_msh_sidecar_edges(tmp_path):
     side.write_text(json.dumps(meta))
     with pytest.raises(InputError, match="^mesh.file: .*do not match"):
         meshes.read_msh(path)
+
+
+def test_smallest_length_fills_in_the_defaults():
+    assert meshes.smallest_length("sphere", {}) == 1.0
+    assert meshes.smallest_length("prism", {"a": 2.0}) == 1.0      # the default length
+    assert meshes.smallest_length("ellipsoid", {"c": 0.2}) == 0.2
+    assert meshes.smallest_length("annulus", {"Ri": 9.0}) == 1.0   # the width Ro − Ri
+    assert meshes.smallest_length("cube", {"L": 3.0}) == 3.0
