@@ -681,20 +681,24 @@ class CoupledShell:
         """Inside: u is the equilibrium of the current c (for output and shape diagnostics).
 
         Only the midpoint (Strang) splitting needs an extra solve; the state is put back
-        afterwards, so how often a run writes output does not change its trajectory."""
+        afterwards (the kept LU is the extra solve's, so the trajectory changes only within
+        the shell tolerance)."""
         if not self._midpoint:
             yield
             return
         keep = (self.shell.u.x.array.copy(), self.u_old.copy(),
-                None if self.shell.u_prev is None else self.shell.u_prev.x.array.copy())
+                None if self.shell.u_prev is None else self.shell.u_prev.x.array.copy(), self._dt_old)
 
         def put_back():
             self.shell.u.x.array[:] = keep[0]
             self.u_old[:] = keep[1]
             if keep[2] is not None:
                 self.shell.u_prev.x.array[:] = keep[2]
+            self._dt_old = keep[3]
         try:
-            self.equilibrate(self.chem.c.x.array, predict=False)
+            # u is the equilibrium of the midpoint c, half a step behind: extrapolate by that half
+            self.equilibrate(self.chem.c.x.array, predict=self._dt_old is not None,
+                             dt=None if self._dt_old is None else 0.5 * self._dt_old)
         except SolverError as e:
             # the step itself converged; losing the run to its output would be worse (measured:
             # the buckling sphere at size 0.1 stopped at t = 3 on this solve alone)

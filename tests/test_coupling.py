@@ -421,6 +421,30 @@ def test_failed_output_solve_keeps_the_run(starfish_run, comm, monkeypatch, capl
     assert np.all(np.isfinite(cs.shell.u.x.array))
 
 
+def test_output_solve_extrapolates_half_a_step(starfish_run, comm, monkeypatch):
+    """Strang's u is the equilibrium of the midpoint c, half a step behind the written c: the
+    output solve starts from u + (u − uⁿ⁻¹)/2 and puts u, uⁿ⁻¹ and the step length back."""
+    scene, _, _ = starfish_run
+    cs = build_coupled(scene, build_surface(scene, comm))
+    cs.start(steps=1)
+    cs.step()
+    cs.step()
+    u, u_old, dt_old = cs.shell.u.x.array.copy(), cs.u_old.copy(), cs._dt_old
+    assert dt_old == pytest.approx(cs.dt)
+    real, seen = cs.equilibrate, {}
+
+    def spy(c, **kwargs):
+        seen.update(kwargs, start=cs.shell.u.x.array.copy())
+        return real(c, **kwargs)
+
+    monkeypatch.setattr(cs, "equilibrate", spy)
+    with cs.synced():
+        pass
+    assert seen["predict"] is True and seen["dt"] == pytest.approx(0.5 * dt_old)
+    assert np.array_equal(seen["start"], u)  # equilibrate extrapolates from here
+    assert np.array_equal(cs.shell.u.x.array, u) and np.array_equal(cs.u_old, u_old) and cs._dt_old == dt_old
+
+
 def test_failure_after_a_converged_step_checkpoints_that_step(starfish_run, comm, monkeypatch):
     """A failure after step n converged (here at its output) leaves the state at step n: the
     checkpoint says step n at t_n, and the resumed run ends at t_end with the full step count."""
