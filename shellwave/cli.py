@@ -131,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             return runner.main(args, comm)
     except InputError as e:
         if comm.rank == 0:
+            from shellwave import io
+            io.remove_empty_created()
             print(f"shellwave: error: {e}", file=sys.stderr)
         return 2
     except SolverError as e:

@@ -55,7 +55,7 @@ from shellwave.diagnostics import ArrivalTimes
 from shellwave.errors import InputError, Interrupted, SolverError
 from shellwave.geodesics import distance_function, origin_point, resolve_method
 from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
-from shellwave.scenes import Scene
+from shellwave.scenes import Scene, step_count
 from shellwave.shell import Material, ShellOptions, pin_points, rigid_pins
 from shellwave.simulation import Phases, _h, build_model, build_surface, end_time, released_solvers
 
@@ -282,7 +282,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
         meta, data = load_checkpoint(Path(resume), comm)
         scene = scenes_mod.from_dict(_extended(meta["scene"], extend))
         if scene.time.crossings == 0:  # before the set-up: a finished run resumed as it is fails at once
-            _check_extends(meta, scene.time.t_end, max(1, round(scene.time.t_end / scene.time.dt)))
+            _check_extends(meta, scene.time.t_end, step_count(scene.time.t_end, scene.time.dt))
         outdir = Path(resume)
     else:
         outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
@@ -309,7 +309,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
     X_nodes, _ = shape.owned_nodes(cs.shell.V)
     t_end = end_time(scene, dist, cs.chem.V)
     dt = scene.time.dt
-    nsteps = max(1, round(t_end / dt))
+    nsteps = step_count(t_end, dt)
     if meta is not None and scene.time.crossings:  # t_end scenes were checked before the set-up
         _check_extends(meta, t_end, nsteps)
     arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)

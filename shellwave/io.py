@@ -37,6 +37,18 @@ def next_free_dir(base: Path) -> Path:
         i += 1
 
 
+# run folders this process created (rank 0): an input error found after that removes them if
+# they are still empty (cli), so a refused run leaves nothing behind
+CREATED: list[Path] = []
+
+
+def remove_empty_created() -> None:
+    while CREATED:
+        p = CREATED.pop()
+        if p.is_dir() and not any(p.iterdir()):
+            p.rmdir()
+
+
 def prepare_output_dir(comm: MPI.Comm, path: str | Path | None, default_base: Path,
                        overwrite: bool = False) -> Path:
     """Choose and create the run folder on rank 0; every rank gets the same path."""
@@ -52,6 +64,8 @@ def prepare_output_dir(comm: MPI.Comm, path: str | Path | None, default_base: Pa
                 err = f"--out: '{out}' is not empty; choose another folder or pass --overwrite"
         if err is None:
             try:
+                if not out.exists():
+                    CREATED.append(out)
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as e:  # reported on every rank: the others wait in the bcast
                 err = f"--out: cannot create '{out}': {e.strerror}"

@@ -199,6 +199,19 @@ class GroundSection(Section):
             raise InputError(f"ground.height: expected \"auto\" or a number, got {h!r}")
 
 
+# a run of more steps than this is a typo in dt, not a simulation (10⁷ steps at 0.01 s each: 28 h)
+MAX_STEPS = 10_000_000
+
+
+def step_count(t_end: float, dt: float) -> int:
+    """The number of steps of dt to t_end (at least one), refused beyond MAX_STEPS."""
+    n = t_end / dt
+    if not n <= MAX_STEPS:
+        raise InputError(f"time.dt: {dt:g} gives {n:.3g} steps to t_end = {t_end:g}, at most {MAX_STEPS:.0e}; "
+                         f"raise time.dt or lower t_end")
+    return max(1, round(n))
+
+
 @dataclass
 class TimeSection(Section):
     _name = "time"
@@ -214,6 +227,8 @@ class TimeSection(Section):
     def validate(self) -> None:
         if self.crossings == 0.0 and self.dt > self.t_end:
             raise InputError(f"time.dt: {self.dt} must be <= time.t_end = {self.t_end}")
+        if self.crossings == 0.0:
+            step_count(self.t_end, self.dt)
 
 
 @dataclass

@@ -24,7 +24,7 @@ from shellwave.diagnostics import ArrivalTimes
 from shellwave.errors import InputError
 from shellwave.geodesics import distance_function, origin_point, resolve_method
 from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
-from shellwave.scenes import Scene
+from shellwave.scenes import Scene, step_count
 
 log = logging.getLogger("shellwave")
 
@@ -124,7 +124,7 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
     if writer:
         writer.write(0.0)
 
-    nsteps = max(1, round(end_time(scene, dist, chem.V) / scene.time.dt))
+    nsteps = step_count(end_time(scene, dist, chem.V), scene.time.dt)
     log.info("%s: %d steps of dt=%g on %d cells, %d dofs, %d rank(s) -> %s", scene.name, nsteps,
              scene.time.dt, surface.mesh.topology.index_map(2).size_global, chem.num_dofs, comm.size, outdir)
     t_loop = time.perf_counter()

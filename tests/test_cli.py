@@ -59,12 +59,14 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                        "chemistry.origin"),
                       (["run", "telegraph-sphere", "--out", str(not_a_mesh / "x")], "--out"),
                       (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--out", str(tmp_path / "x"), "--",
-                        "-chem_ksp_type", "nonsense"], "-chem_ksp_type nonsense")]:
+                        "-chem_ksp_type", "nonsense"], "-chem_ksp_type nonsense"),
+                      (["run", "starfish", "--set", "mesh.size=0.3", "--set", "time.dt=1e-300"], "time.dt")]:
         r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" and not {"--", "--out"} & set(args) \
             else run_cli(*args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
+        assert not (tmp_path / "x").exists(), args  # a refused run leaves no (empty) folder behind
 
 
 def test_leapfrog_dt_above_cfl_is_refused(tmp_path):

@@ -29,6 +29,7 @@ def test_builtin_scenes_validate():
     ("output.every=0", r"output.every: 0 out of range; must be >= 1"),
     ("output.fields=c", r"output.fields: expected a list of field names"),
     ("time.dt=nan", r"time.dt: must be finite"),
+    ("time.dt=1e-300", r"time.dt: 1e-300 gives .* steps to t_end = .*, at most 1e\+07; raise time.dt"),
     ("time.checkpoint_every=5", r"time.checkpoint_every: checkpoints .* are for coupled scenes"),
     ("petsc.snes_rtol=1e-8", r"petsc.snes_rtol: options go to a solver by their prefix: chem_"),
     ("petsc.shell_snes_rtol=1e-8", r"petsc.shell_snes_rtol: .*this rigid scene has no shell"),
@@ -50,6 +51,14 @@ def test_thick_shell_refused(scene, override, match):
         scenes.load(scene, [override])
     assert "\n" not in str(e.value)
     scenes.load(scene, [override.replace("0.6", "0.5").replace("=4", "=4.2")])  # at the bound: accepted
+
+
+def test_step_count():
+    assert scenes.step_count(3.0, 1.0) == 3 and scenes.step_count(1.0, 0.3) == 3 and scenes.step_count(0.1, 1.0) == 1
+    assert scenes.step_count(1.0, 1e-7) == scenes.MAX_STEPS
+    for dt in (0.9e-7, 1e-320):  # t_end/dt = inf for a denormal dt
+        with pytest.raises(InputError, match=r"time.dt: .* steps to t_end = 1, at most 1e\+07"):
+            scenes.step_count(1.0, dt)
 
 
 def test_overrides_are_typed():
