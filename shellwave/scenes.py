@@ -123,7 +123,7 @@ class ChemistrySection(Section):
     eps: float = _spec(0.005, lo=0.0)
     origin: Any = field(default="pole", metadata={"any": True})
     sigma: float = _spec(0.15, lo=0.0, lo_open=True)
-    C0: float = _spec(1.0, lo=0.0, lo_open=True)
+    C0: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e6)  # beyond: the state overflows (1e300 did)
     distance: str = _spec("auto", choices=("auto", "polar", "geodesic", "euclidean"))
     threshold: float = _spec(0.05, lo=0.0, lo_open=True)
 
@@ -141,7 +141,7 @@ class ShellSection(Section):
     ``viscosity`` (η/Δt) in units of Y h / ℓ², ℓ the scene's length (sphere R, cube L,
     prism edge a), so the paper's table values go in as they are (μ_V = 24 for the oocytes)."""
     _name = "shell"
-    Y: float = _spec(1.0, lo=0.0, lo_open=True)
+    Y: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e12)  # SI moduli fit; 1e300 overflows the energy
     h: float = _spec(0.05, lo=0.0, lo_open=True)
     nu: float = _spec(0.33, lo=-0.99, hi=0.49)
     A_C: float = _spec(0.0, lo=-10.0, hi=10.0)

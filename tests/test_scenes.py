@@ -29,6 +29,7 @@ def test_builtin_scenes_validate():
     ("output.every=0", r"output.every: 0 out of range; must be >= 1"),
     ("output.fields=c", r"output.fields: expected a list of field names"),
     ("time.dt=nan", r"time.dt: must be finite"),
+    ("chemistry.C0=1e300", r"chemistry.C0: 1e\+300 out of range; must be > 0.0 and <= 1000000.0"),
     ("time.dt=1e-300", r"time.dt: 1e-300 gives .* steps to t_end = .*, at most 1e\+07; raise time.dt"),
     ("time.checkpoint_every=5", r"time.checkpoint_every: checkpoints .* are for coupled scenes"),
     ("petsc.snes_rtol=1e-8", r"petsc.snes_rtol: options go to a solver by their prefix: chem_"),
