@@ -44,6 +44,7 @@ rest curvature and edge moments:
 from __future__ import annotations
 
 import os
+import platform
 import time
 import weakref
 from dataclasses import dataclass, field
@@ -61,11 +62,35 @@ from shellwave.surface import reference_normal
 from shellwave.timestepping import _reason_name, scoped_options, set_from_options, weak_callback
 
 
-# -O1: the shell Jacobian's C code compiles ~40 % faster than at -O2 and assembles as fast
-# (measured: edge-term Jacobian 40 s vs 69 s compile, 0.049 vs 0.045 s assembly).
-# SHELLWAVE_JIT_OPT=-O0 (what `make test` uses on its coarse meshes) compiles ~4x faster
-# again (sphere shell 31 s vs 116 s) at ~2x slower assembly.
-JIT = {"cffi_extra_compile_args": [os.environ.get("SHELLWAVE_JIT_OPT", "-O1"), "-g0"]}
+# x86-64-v3 = AVX2 + FMA (Intel since 2013, AMD since 2017): measured on the starfish shell at
+# 5182 cells, serial, -O2 -march=x86-64-v3 against -O1: residual 0.064 vs 0.077 s, Jacobian
+# 0.885 vs 0.972 s (-march=native: 0.064, 0.857), cold compile of the scene's forms 42 vs 31 s.
+# Chosen only where this CPU has those instructions; the flags are part of the JIT
+# cache's key, so a cache shared with an older CPU (which compiles -O1) cannot hand it AVX2 code
+# (-march=native could). -O1 elsewhere: it compiles ~40 % faster than -O2 and assembles as fast
+# without the wider instructions (measured: edge-term Jacobian 40 s vs 69 s compile, 0.049 vs
+# 0.045 s assembly). SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its coarse
+# meshes: ~4x faster compiles at ~2x slower assembly) replaces the choice.
+_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((set(line.split(":", 1)[1].split()) for line in f if line.startswith("flags")), set())
+    except OSError:
+        return set()
+
+
+def _jit_flags() -> list[str]:
+    if "SHELLWAVE_JIT_OPT" in os.environ:
+        return os.environ["SHELLWAVE_JIT_OPT"].split() + ["-g0"]
+    if platform.machine() in ("x86_64", "AMD64") and _V3 <= _cpu_flags():
+        return ["-O2", "-march=x86-64-v3", "-g0"]
+    return ["-O1", "-g0"]
+
+
+JIT = {"cffi_extra_compile_args": _jit_flags()}
 
 
 @dataclass(frozen=True)
