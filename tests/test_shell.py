@@ -195,3 +195,19 @@ def test_matrix_free_operator_with_a_kept_lu():
     its = sh.solve()                # ... and kept as the preconditioner for A_C = 0.2
     assert sh.counts["jacobian"] == n_jac and its > 0
     assert np.max(np.abs(sh.u.x.array - ref.u.x.array)) < 1e-8
+
+
+def test_jit_flags_follow_the_cpu_and_the_environment(monkeypatch):
+    import platform
+    from shellwave import shell
+    monkeypatch.delenv("SHELLWAVE_JIT_OPT", raising=False)
+    monkeypatch.setattr(platform, "machine", lambda: "x86_64")
+    monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3 | {"sse2"})
+    assert shell._jit_flags() == ["-O2", "-march=x86-64-v3", "-g0"]
+    monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3 - {"avx2"})  # an older CPU: no AVX2 code
+    assert shell._jit_flags() == ["-O1", "-g0"]
+    monkeypatch.setattr(platform, "machine", lambda: "aarch64")
+    monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3)
+    assert shell._jit_flags() == ["-O1", "-g0"]
+    monkeypatch.setenv("SHELLWAVE_JIT_OPT", "-O3 -ffp-contract=off")
+    assert shell._jit_flags() == ["-O3", "-ffp-contract=off", "-g0"]
