@@ -87,9 +87,10 @@ def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool 
     if (run / "fields.h5").is_file():
         import h5py
         with h5py.File(run / "fields.h5", "r") as f:
-            has_u = "u" in f.get("Function", {})
-        if has_u:
-            panels.append(("outline", read_series(run / "fields.h5", "u")))
+            cells = f["Mesh/mesh/topology"][:] if "u" in f.get("Function", {}) else None
+        if cells is not None:
+            X, times, U = read_series(run / "fields.h5", "u")
+            panels.append(("outline", (X, cells, times, U)))
 
     n = len(panels)
     cols = 2 if n == 4 else min(n, 3)
@@ -131,8 +132,7 @@ def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool 
             ax2.plot(v[:, 0], v[:, head.index("normal_force_over_weight")], "C1", lw=0.8)
             ax2.set_ylabel("normal force / weight", color="C1")
         elif kind == "outline":
-            _outline(ax, *data, np.asarray(summary["chemistry"]["origin"], float),
-                     float(summary.get("mesh", {}).get("h_max", 0.0)))
+            _outline(ax, *data, np.asarray(summary["chemistry"]["origin"], float))
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     scene = summary.get("scene", {})
@@ -144,9 +144,36 @@ def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool 
     return png, [kind for kind, _ in panels]
 
 
-def _outline(ax, X: np.ndarray, times: list[float], U: list[np.ndarray], p0: np.ndarray, h: float) -> None:
+# a 6-node triangle as XDMF's Triangle_6 stores it (vertices 0-2, then the midside nodes of
+# edges 01, 12, 20) as 4 linear ones, so the cut follows the P2 surface at its nodes
+_SUB_TRIANGLES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])
+
+
+def plane_cut(X: np.ndarray, x: np.ndarray, cells: np.ndarray, c: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Segments (k, 2, 3) where the plane through ``c`` with normal ``n`` cuts the reference
+    surface (nodes X, triangles ``cells`` of 3 or 6 nodes), placed on the deformed nodes ``x``:
+    the material curve the plane cuts out of the reference, as it is deformed."""
+    tri = cells[:, _SUB_TRIANGLES].reshape(-1, 3) if cells.shape[1] == 6 else cells[:, :3]
+    d = ((X - c) @ n)[tri]
+    side = d >= 0.0
+    cut = side.any(axis=1) & ~side.all(axis=1)
+    tri, d, side = tri[cut], d[cut], side[cut]
+    pts = []
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        crosses = side[:, i] != side[:, j]
+        w = np.where(crosses, d[:, i] / np.where(crosses, d[:, i] - d[:, j], 1.0), 0.0)
+        pts.append((crosses, x[tri[:, i]] + w[:, None] * (x[tri[:, j]] - x[tri[:, i]])))
+    # a cut triangle has exactly two edges whose ends lie on different sides
+    mask = np.stack([m for m, _ in pts], axis=1)
+    P = np.stack([q for _, q in pts], axis=1)
+    return P[mask].reshape(-1, 2, 3)
+
+
+def _outline(ax, X: np.ndarray, cells: np.ndarray, times: list[float], U: list[np.ndarray], p0: np.ndarray) -> None:
     """Deformed cross-sections in the plane through the centre, the origin and the z axis (x if
-    the origin is on it), at up to 5 output times: the nodes within h/2 of that plane."""
+    the origin is on it), at up to 5 output times (``plane_cut``)."""
+    from matplotlib.collections import LineCollection
+
     c = 0.5 * (X.min(axis=0) + X.max(axis=0))
     e1 = p0 - c
     e1 /= np.linalg.norm(e1)
@@ -154,12 +181,11 @@ def _outline(ax, X: np.ndarray, times: list[float], U: list[np.ndarray], p0: np.
     e2 = up - (up @ e1) * e1
     e2 /= np.linalg.norm(e2)
     n = np.cross(e1, e2)
-    band = np.abs((X - c) @ n) < max(0.5 * h, 1e-12)
-    for i in np.unique(np.linspace(0, len(times) - 1, min(5, len(times))).astype(int)):
-        x = X[band] + U[i][band] - c
-        a, b = x @ e1, x @ e2
-        o = np.argsort(np.arctan2(b, a))
-        ax.plot(np.r_[a[o], a[o][:1]], np.r_[b[o], b[o][:1]], "-", lw=1, label=f"t={times[i]:.3g}")
+    for k, i in enumerate(np.unique(np.linspace(0, len(times) - 1, min(5, len(times))).astype(int))):
+        seg = plane_cut(X, X + U[i], cells, c, n) - c
+        ax.add_collection(LineCollection(np.stack([seg @ e1, seg @ e2], axis=-1), colors=f"C{k}", lw=1))
+        ax.plot([], [], f"C{k}", lw=1, label=f"t={times[i]:.3g}")
+    ax.autoscale_view()
     ax.set_aspect("equal")
     ax.set(xlabel="towards the origin", ylabel="", title="deformed cross-section")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center")  # inside the section: the outlines run round it

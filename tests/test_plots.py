@@ -23,6 +23,20 @@ def test_coupled_run_overview(tmp_path):
         plots.overview(out)
     mtime = png.stat().st_mtime_ns
     assert plots.overview(out, overwrite=True)[0] == png and png.stat().st_mtime_ns >= mtime
+    # the outline's cut of the written P2 mesh (Triangle_6 node order): the circle x = 0.01
+    # (off the nodes of the great circle x = 0, where a cut through a node is shared by more edges)
+    import h5py
+    import numpy as np
+    with h5py.File(Path(out) / "fields.h5") as f:
+        X, cells = f["Mesh/mesh/geometry"][:], f["Mesh/mesh/topology"][:]
+    assert cells.shape[1] == 6
+    seg = plots.plane_cut(X, X, cells, np.array([0.01, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]))
+    ends = seg.reshape(-1, 3)
+    assert np.abs(ends[:, 0] - 0.01).max() < 1e-12 and np.abs(np.linalg.norm(ends, axis=1) - 1).max() < 1e-2
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).sum()
+    assert abs(length - 2 * np.pi * np.sqrt(1 - 0.01**2)) < 5e-3 * 2 * np.pi
+    _, count = np.unique(np.round(ends, 9), axis=0, return_counts=True)
+    assert np.all(count == 2)  # one closed curve: every end shared by two segments
 
 
 def test_rigid_run_overview_and_bad_input(tmp_path):
