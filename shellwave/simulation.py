@@ -115,6 +115,7 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
                             gamma=model.gamma if model.name == "telegraph" else None)
     chem.set_initial(c0, v0)
     phases.add("setup", time.perf_counter() - t0)
+    nsteps = step_count(end_time(scene, dist, chem.V), scene.time.dt)  # before anything is written
 
     written = [f for f in (chem.c, chem.second) if f.name in scene.output.fields]
     writer = FieldWriter(outdir / "fields.xdmf", surface.mesh, written) if scene.output.xdmf else None
@@ -124,7 +125,6 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
     if writer:
         writer.write(0.0)
 
-    nsteps = step_count(end_time(scene, dist, chem.V), scene.time.dt)
     log.info("%s: %d steps of dt=%g on %d cells, %d dofs, %d rank(s) -> %s", scene.name, nsteps,
              scene.time.dt, surface.mesh.topology.index_map(2).size_global, chem.num_dofs, comm.size, outdir)
     t_loop = time.perf_counter()

@@ -60,7 +60,8 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                       (["run", "telegraph-sphere", "--out", str(not_a_mesh / "x")], "--out"),
                       (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--out", str(tmp_path / "x"), "--",
                         "-chem_ksp_type", "nonsense"], "-chem_ksp_type nonsense"),
-                      (["run", "starfish", "--set", "mesh.size=0.3", "--set", "time.dt=1e-300"], "time.dt")]:
+                      (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--set", "time.crossings=1", "--set",
+                        "time.dt=1e-300"], "time.dt")]:  # found after the mesh: its folder exists by then
         r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" and not {"--", "--out"} & set(args) \
             else run_cli(*args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
