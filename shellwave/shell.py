@@ -184,6 +184,10 @@ class ShellOptions:
     viscosity: float = 0.0           # η/Δt of the viscous increment; 0: not built
     rest_curvature: object = None    # UFL 3x3 tensor added to b̄ (module docstring); None: not built
     ground: object = None            # contact.Ground: penalty contact + friction; None: not built
+    # with a ground: the ground's Jacobian also as a form of its own, refreshed at every
+    # iteration of a chord on the kept shell Jacobian (KoiterShell._ground_update; the coupled
+    # driver's "ground" attempts)
+    split_ground_jacobian: bool = False
     prefix: str = "shell_"
     petsc_options: dict = field(default_factory=dict)
 
@@ -217,6 +221,7 @@ class KoiterShell:
         self.bcs = list(bcs(self.V)) if callable(bcs) else list(bcs)
         self.load_factor = fem.Constant(mesh, PETSc.ScalarType(1.0))
         self.terms: list[str] = []
+        self._E_ground = None
         md = {"quadrature_degree": self.opt.quadrature_degree}
         self.dx = ufl.Measure("dx", domain=mesh, metadata=md)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
@@ -225,6 +230,13 @@ class KoiterShell:
         self._R = fem.form(ufl.derivative(self.energy, self.u, v), jit_options=JIT)
         self._J = fem.form(ufl.derivative(ufl.derivative(self.energy, self.u, v), self.u, du), jit_options=JIT)
         self._E = fem.form(self.energy, jit_options=JIT)
+        # the ground's part of the Jacobian alone: a chord keeps the shell's part and refreshes
+        # this one at every iteration (the contact and stick/slip pattern change within a step)
+        # (times ±1: added to or taken from an assembled matrix of the full pattern)
+        self._ground_sign = fem.Constant(mesh, PETSc.ScalarType(1.0))
+        split = self._E_ground is not None and self.opt.split_ground_jacobian
+        self._J_ground = None if not split else fem.form(self._ground_sign * ufl.derivative(
+            ufl.derivative(self._E_ground, self.u, v), self.u, du), jit_options=JIT)
         self._point_loads = self._locate_point_loads(point_loads)
         self._setup_volume()
         self._setup_snes()
@@ -320,11 +332,13 @@ class KoiterShell:
         if o.ground is not None:
             from shellwave.contact import GroundForms
             self.ground = GroundForms(mesh, o.ground, self.material.h)
-            E += self.ground.normal_energy(self.u) * self.dx
+            E_g = self.ground.normal_energy(self.u) * self.dx
             self.terms.append("ground contact")
             if self._friction:
-                E += self.ground.friction_energy(self.u, self.u_prev) * self.dx
+                E_g += self.ground.friction_energy(self.u, self.u_prev) * self.dx
                 self.terms.append("ground friction")
+            self._E_ground = E_g
+            E += E_g
         if o.viscosity > 0:
             # a Constant: settling and step cuts raise it (a shorter pseudo-time step)
             self.eta = fem.Constant(mesh, PETSc.ScalarType(o.viscosity))
@@ -377,6 +391,7 @@ class KoiterShell:
     def _setup_snes(self):
         comm = self.mesh.comm
         self.A = fem_petsc.create_matrix(self._J)
+        self._A_body = None  # the full Jacobian less the ground's part (made at the first assembly)
         self.b = fem_petsc.create_vector(self.V)
         self.x = fem_petsc.create_vector(self.V)
         self.snes = PETSc.SNES().create(comm)
@@ -421,9 +436,10 @@ class KoiterShell:
         # chord mode (coupled time loops): keep the Jacobian and its LU across iterations and
         # solves until request_jacobian() (petsc4py has no SNESSetLagJacobian)
         self.reuse_jacobian = False
+        self.ground_refresh = False  # with reuse_jacobian: the ground's part still refreshed
         self._jacobian_stale = True
-        self.timings = {"residual": 0.0, "jacobian": 0.0}
-        self.counts = {"residual": 0, "jacobian": 0}
+        self.timings = {"residual": 0.0, "jacobian": 0.0, "ground_jacobian": 0.0}
+        self.counts = {"residual": 0, "jacobian": 0, "ground_jacobian": 0}
 
     def _descent_precheck(self, x, y):
         # SNES steps x - λy. An uphill Newton direction (Fᵀy < 0) means yᵀJy < 0: the
@@ -477,6 +493,11 @@ class KoiterShell:
         if J.getType() == "mffd":  # -snes_mf_operator: the FD operator's base point moves every iteration
             J.assemble()
         if self.reuse_jacobian and not self._jacobian_stale:
+            if self._J_ground is not None and self.ground_refresh:
+                t0 = time.perf_counter()
+                self._ground_update(x)  # a changed matrix: the PC re-factorises
+                self.timings["ground_jacobian"] += time.perf_counter() - t0
+                self.counts["ground_jacobian"] += 1
             return  # unchanged matrix state: the PC keeps its factorisation (a chord step)
         self._jacobian_stale = False
         t0 = time.perf_counter()
@@ -497,6 +518,13 @@ class KoiterShell:
         self.A.assemble()
         if self._vol is not None:
             self.A.axpy(2 * self.mu_V * (self.volume() - self.V_bar), self._d2)
+        if self._J_ground is not None:
+            if self._A_body is None:
+                self._A_body = self.A.duplicate(copy=True)
+            else:
+                self.A.copy(self._A_body, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            self._add_ground(self._A_body, -1.0)
+        if self._vol is not None:
             self._volume_gradient()
             col = self._g_mat.getDenseColumnVec(0)
             self._g.copy(col)
@@ -506,6 +534,18 @@ class KoiterShell:
             self._g_mat.assemble()
             self.J_op.setLRCMats(self.A, self._g_mat, None, self._g_mat)
         self.jacobian_assemblies += 1
+
+    def _add_ground(self, M, sign: float):
+        """M += sign × the ground's Jacobian at the current u (no new nonzeros)."""
+        self._ground_sign.value = sign
+        fem_petsc.assemble_matrix(M, self._J_ground, self.bcs, diag=0.0)
+        M.assemble()
+
+    def _ground_update(self, x):
+        """A = the kept shell part + the ground's part at x."""
+        self._assign(x)
+        self._A_body.copy(self.A, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        self._add_ground(self.A, 1.0)
 
     def solve(self, raise_on_failure: bool = True) -> int:
         """Newton from the current u; returns the iteration count (SolverError on failure)."""

@@ -91,3 +91,32 @@ def test_sliding_block(plate, ratio):
 def test_ground_validation(kw, key):
     with pytest.raises(InputError, match=key):
         Ground(**kw)
+
+
+def test_split_ground_jacobian_after_a_rigid_shift(plate):
+    """The coupled chord's Jacobian (KoiterShell._ground_update): the shell's part kept from
+    an assembly at u₁, the ground's at u₂. A rigid shift leaves the shell's part unchanged
+    (stretching and bending see only differences), so at u₂ = u₁ + shift it must be the full
+    Jacobian at u₂, while the ground's part has changed (the plate pressed in, slid by ~ε)."""
+    _, ground, _ = plate
+    from shellwave import meshes
+    surf = meshes.build("strip", size=1.0, order=2, length=4.0, b=2.0)
+    mat = Material(Y=1.0, h=0.1)
+    sh = KoiterShell(surf.mesh, mat, options=ShellOptions(ground=ground, viscosity=ETA, split_ground_jacobian=True,
+                                                          gravity=(ground.rho, ground.g, -ground.n)))
+    h = mat.h
+    sh._jacobian_impl(sh.x)
+    J1 = sh.A.copy()
+    shift = np.array([ground.eps(h), 0.0, -2 * h / ground.stiffness])
+    sh.u.x.array[:] = (sh.u.x.array.reshape(-1, 3) + shift).ravel()
+    fem.petsc.assign(sh.u, sh.x)
+    sh._ground_update(sh.x)
+    split = sh.A.copy()
+    sh._jacobian_impl(sh.x)
+    full = sh.A.copy()
+    change = J1.copy()
+    change.axpy(-1.0, full)
+    split.axpy(-1.0, full)
+    scale = full.norm(PETSc.NormType.FROBENIUS)
+    assert change.norm(PETSc.NormType.FROBENIUS) > 1e-3 * scale  # the ground's part did change
+    assert split.norm(PETSc.NormType.FROBENIUS) < 1e-12 * scale
