@@ -87,6 +87,7 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
     opts = ShellOptions(degree=sh.degree, beta=sh.beta, quadrature_degree=sh.quadrature_degree,
                         volume_penalty=sh.mu_V * mat.Y * mat.h / ell**4,
                         viscosity=sh.viscosity * mat.Y * mat.h / ell**2, ground=ground,
+                        split_ground_jacobian=cp.ground_jacobian == "split",
                         gravity=None if ground is None else (ground.rho, ground.g, tuple(-ground.n)),
                         petsc_options={k[len("shell_"):]: v for k, v in scene.petsc.items() if k.startswith("shell_")})
     chem_petsc = {k[len("chem_"):]: v for k, v in scene.petsc.items() if k.startswith("chem_")}

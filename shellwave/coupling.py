@@ -151,13 +151,14 @@ class CoupledShell:
         self.times = StepTimes()
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
                       "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0,
-                      "slow_chords": 0, "unsynced_outputs": 0}
+                      "slow_chords": 0, "ground_solves": 0, "unsynced_outputs": 0}
         self._refresh = True
         self._skip_fresh = self._fresh_backoff = 0
         self._skip_predict = self._predict_backoff = 0
         self._chord_slow = None
         self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
         self._iter_cost = None      # seconds of one chord iteration (residual + solve)
+        self._ground_cost = None    # seconds of one "ground" iteration (KoiterShell._ground_update)
         self.controller = None
         self.level = 0              # adaptive mode: the next substep is dt/2^level
         if self.opt.adaptive_tol is not None:
@@ -209,7 +210,7 @@ class CoupledShell:
             sh.u.x.array[:] = 2 * u_start - self.u_old if r == 1.0 else u_start + r * (u_start - self.u_old)
         t0 = time.perf_counter()
         ev0 = {e: _event(e) for e in ("MatLUFactorNum", "MatLUFactorSym", "MatSolve")}
-        r0, j0 = sh.timings["residual"], sh.timings["jacobian"]
+        r0, j0 = sh.timings["residual"], sh.timings["jacobian"] + sh.timings["ground_jacobian"]
         res = jac = fact = solve = 0.0
         try:
             its = self._solve_with_refresh(u_start)
@@ -217,7 +218,7 @@ class CoupledShell:
             T = self.times.t
             fact = _event("MatLUFactorNum") + _event("MatLUFactorSym") - ev0["MatLUFactorNum"] - ev0["MatLUFactorSym"]
             solve = _event("MatSolve") - ev0["MatSolve"]
-            res, jac = sh.timings["residual"] - r0, sh.timings["jacobian"] - j0
+            res, jac = sh.timings["residual"] - r0, sh.timings["jacobian"] + sh.timings["ground_jacobian"] - j0
             T["shell_residual"] += res
             T["shell_jacobian"] += jac
             T["shell_factorisation"] += fact
@@ -240,17 +241,23 @@ class CoupledShell:
         if its > 0:
             per_it = iter_t / its
             self._iter_cost = per_it if self._iter_cost is None else 0.5 * (self._iter_cost + per_it)
-        if its > self._refresh_limit():
+        if sh._J_ground is None and its > self._refresh_limit():
             self._refresh = True
         return its
 
     def _refresh_limit(self) -> float:
         limit = self.opt.refresh_its
+        if self.shell._J_ground is not None:
+            # the next attempt costs a factorisation per iteration, not a refresh; it takes
+            # 2–4 (measured, walking sphere at 2272 cells)
+            if self._ground_cost and self._iter_cost:
+                limit = max(limit, 3.0 * self._ground_cost / self._iter_cost)
+            return limit
         if self._refresh_cost and self._iter_cost:
             limit = max(limit, 0.5 * self._refresh_cost / self._iter_cost)
         return limit
 
-    def _chord_test(self, snes, its, norms, budget: bool = True):
+    def _chord_test(self, snes, its, norms, budget: bool = True, f0: float | None = None):
         """SNES convergence test of a chord attempt: PETSc's default test (rtol, atol, max_it)
         plus a budget. A chord that will not converge within the refresh limit (rate from its
         last two iterations) leads to a refresh after the solve anyway, so when more than 3
@@ -267,8 +274,8 @@ class CoupledShell:
             # walking prism the contact force then differed from Newton's by up to 2e-3 of the
             # weight (a viscous share). A decade lower costs the chord ≈ 2 more residuals.
             rtol *= 0.1
-        if its == 0:
-            self._chord_f = []
+        if its == 0:  # (f0: the residual the tolerance is relative to, if not this solve's first)
+            self._chord_f = [] if f0 is None else [f0]
         self._chord_f.append(fnorm)
         f = self._chord_f
         if not math.isfinite(fnorm):
@@ -301,9 +308,20 @@ class CoupledShell:
         # where a fresh-but-frozen Jacobian just failed (strongly nonlinear steps, e.g. the
         # starfish's refocusing at the antipode: 6 steps in a row), Newton goes first for the
         # next 1, 2, 4, 8 solves (doubling while it keeps failing)
-        middle = [] if sh.opt.ground is not None or self._skip_fresh > 0 else ["fresh"]
-        self._skip_fresh = max(self._skip_fresh - 1, 0)
-        attempts = (["chord"] if not self._refresh else []) + middle + ["newton"]
+        # With the ground's Jacobian split off (KoiterShell._ground_update), the kept LU's chord
+        # (cheap iterations) hands over where it stalls to "ground": iterations on the kept shell
+        # Jacobian plus the ground's at each iterate, re-factorised (measured on the walking
+        # sphere at 2272 cells: the residuals of Newton's to 2 digits, without its shell
+        # assembly), continuing from the chord's last iterate. A refresh ("fresh") assembles
+        # the shell's part at the predictor, then does the same.
+        split = sh._J_ground is not None
+        if split:
+            attempts = (["fresh"] if self._refresh else ["chord", "ground"]) + ["newton"]
+        else:
+            middle = [] if sh.opt.ground is not None or self._skip_fresh > 0 else ["fresh"]
+            self._skip_fresh = max(self._skip_fresh - 1, 0)
+            attempts = (["chord"] if not self._refresh else []) + middle + ["newton"]
+        u_chord, f0 = None, None
         if not np.array_equal(u_try, u_start):
             attempts.append("newton from the last state")
         for k, how in enumerate(attempts):
@@ -311,22 +329,27 @@ class CoupledShell:
                 sh.request_jacobian()
                 self.stats["jacobian_refreshes"] += 1
             sh.reuse_jacobian = not how.startswith("newton")
+            sh.ground_refresh = how in ("ground", "fresh")
             if how == "newton from the last state":
                 sh.u.x.array[:] = u_start
+            if how == "ground" and u_chord is not None:
+                sh.u.x.array[:] = u_chord
             if sh.u_prev is not None:
                 sh.u_prev.x.array[:] = u_start
             self._chord_slow = None
-            test = {"chord": self._chord_test, "fresh": partial(self._chord_test, budget=False)}
+            test = {"chord": self._chord_test, "fresh": partial(self._chord_test, budget=False),
+                    "ground": partial(self._chord_test, budget=False, f0=f0)}
             sh.snes.setConvergenceTest(test.get(how, "default"))
             newton_ls = self._newton_ls if how.startswith("newton") else None
             if newton_ls:
                 ls = sh.snes.getLineSearch()
                 plain, _ = ls.getType(), ls.setType(newton_ls)
+            t0 = time.perf_counter()
             try:
                 its = sh.solve(raise_on_failure=False)
             finally:
                 sh.snes.setConvergenceTest("default")
-                sh.reuse_jacobian = True
+                sh.reuse_jacobian, sh.ground_refresh = True, False
                 if newton_ls:
                     ls.setType(plain)
             reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
@@ -334,6 +357,14 @@ class CoupledShell:
             if how == "fresh":
                 self._fresh_backoff = 0 if its >= 0 else max(2 * self._fresh_backoff, 1)
                 self._skip_fresh = min(self._fresh_backoff, 8)
+            if how == "ground":  # the slowest rank's, so that every rank decides alike
+                per_it = self.mesh.comm.allreduce((time.perf_counter() - t0) / max(sh.snes.getIterationNumber(), 1),
+                                                  op=MPI.MAX)
+                self._ground_cost = per_it if self._ground_cost is None else 0.5 * (self._ground_cost + per_it)
+            if its >= 0 and how in ("ground", "fresh") and split:
+                self.stats["ground_solves"] += 1
+                self._refresh = its > self.opt.refresh_its  # the shell's part grew stale
+                return its
             if its >= 0:
                 # the kept LU is Newton's last: pinned shells refresh it at the next predictor
                 # ("fresh"); on the ground the next solve tries a chord on it first (measured on
@@ -350,6 +381,9 @@ class CoupledShell:
                 elif not np.array_equal(u_try, u_start):
                     self._predict_backoff = 0
                 return its
+            if how == "chord" and self._chord_slow is not None:
+                sh._assign(sh.x)  # where it stopped: converging, only slowly
+                u_chord, f0 = sh.u.x.array.copy(), self._chord_f[0]
             sh.u.x.array[:] = u_try
             if self._chord_slow is not None:
                 log.debug("shell: chord too slow at t=%.4g (%d iterations done, ~%.0f needed); fresh Jacobian",

@@ -165,6 +165,10 @@ class CouplingSection(Section):
     relax_steps: int = _spec(200, lo=0, hi=10000)
     shell_rtol: float = _spec(1e-3, lo=0.0, lo_open=True, hi=0.1)
     start_steps: int = _spec(4, lo=1, hi=100)
+    ground_jacobian: str = _spec("split", choices=("split", "kept"),
+                                 doc="on the ground: 'split' chords keep the shell's Jacobian and refresh the "
+                                     "contact and friction part at every iteration (re-factorised); 'kept' "
+                                     "chords keep the whole LU")
     wave_form: str = _spec("material", choices=("material", "conservative"),
                            doc="telegraph, sensitive mode: 'material' c_tt at fixed material points (MODEL.md "
                                "as written); 'conservative' (1/J) ∂_t(J c_t), which keeps ∫ c_t dA from draining "

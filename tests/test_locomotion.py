@@ -2,6 +2,7 @@
 (start, settling, contact diagnostics, locomotion.csv) on 1 and 2 ranks."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,6 +69,30 @@ def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
     b = np.genfromtxt(serial / "locomotion.csv", delimiter=",", skip_header=1)
     scale = np.maximum(np.abs(b).max(axis=0), 1e-30)
     assert np.all(np.abs(a - b).max(axis=0) / scale < 1e-5), np.abs(a - b).max(axis=0) / scale
+
+
+def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
+    """The default chord on the ground ("split": the shell's Jacobian kept, the contact and
+    friction part refreshed at every iteration) against the kept LU alone ("kept"): the same
+    trajectory within the shell tolerance (benchmark: README, Walking)."""
+    from shellwave.coupled_run import run_coupled
+    comm = MPI.COMM_WORLD
+    base = tmp_path_factory.mktemp("kept") if comm.rank == 0 else None
+    base = Path(comm.bcast(str(base) if base else None))
+    kept = run_coupled(scenes.load("walking-sphere", TINY + ["coupling.ground_jacobian=kept"]), base / "kept",
+                       overwrite=True, comm=comm)
+    a = np.genfromtxt(walking_run / "locomotion.csv", delimiter=",", names=True)
+    b = np.genfromtxt(kept / "locomotion.csv", delimiter=",", names=True)
+    R = json.loads((kept / "summary.json").read_text())["scene"]["mesh"]["R"]
+    # positions to 1e-6 R (the walked distance, in R, is ~1e-3 here: measured 2e-8 R apart),
+    # the rest to 1e-5 relative (measured ≤ 1.2e-6)
+    for k in HEADER[1:]:
+        diff = np.abs(a[k] - b[k]).max()
+        tol = 1e-6 * (1.0 if k == "distance" else R) if k in ("cx", "cy", "cz", "distance") else \
+            1e-5 * max(np.abs(b[k]).max(), 1e-30)
+        assert diff < tol, (k, diff, tol)
+    split_stats, kept_stats = (json.loads((d / "summary.json").read_text())["shell"] for d in (walking_run, kept))
+    assert split_stats["ground_solves"] > 0 and kept_stats["ground_solves"] == 0
 
 
 def test_prism_settles_under_its_weight(tmp_path_factory):
