@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shellwave.io import read_series
+from shellwave.io import linear_triangles, read_series
 
 WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 
@@ -42,11 +42,6 @@ def fit_speed(d: np.ndarray, a: np.ndarray, lo: float, hi: float) -> dict | None
     return {"window": [lo, hi], "nodes": int(m.sum()), "speed": 1.0 / k, "t0": t0, "rms": rms}
 
 
-# P2 triangle (DOLFINx node order: vertices 0-2, then the midpoints of edges 12, 02, 01) split
-# into its 4 sub-triangles, so that the local gradient sees the P2 nodes
-SUBTRIANGLES = ((0, 5, 4), (5, 1, 3), (4, 3, 2), (5, 3, 4))
-
-
 def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict:
     """Median local front speed 1/|∇a| per distance window, with the gradient of the arrival
     time a taken per sub-triangle in the reference metric and, where the run wrote u, in the
@@ -58,7 +53,8 @@ def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict
         T = f["Mesh/mesh/topology"][:]
     if T.shape[1] != 6:
         return {}
-    tris = np.concatenate([T[:, list(t)] for t in SUBTRIANGLES])
+    # each P2 triangle as its 4 sub-triangles, so that the local gradient sees the P2 nodes
+    tris = linear_triangles(T)
     x = {"reference": X[tris]}
     has_u = False
     if (run / "fields.h5").is_file():

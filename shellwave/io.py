@@ -138,6 +138,17 @@ def _jsonable(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
+# a 6-node triangle as XDMF's Triangle_6 stores it (vertices 0-2, then the midside nodes of
+# edges 01, 12, 20: not DOLFINx's own order) as 4 linear ones
+TRIANGLE6_SPLIT = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])
+
+
+def linear_triangles(cells: np.ndarray) -> np.ndarray:
+    """(k, 3) linear triangles of a written mesh's topology: 3-node cells as they are, 6-node
+    cells each split into 4 at its midside nodes."""
+    return cells[:, TRIANGLE6_SPLIT].reshape(-1, 3) if cells.shape[1] == 6 else cells[:, :3]
+
+
 def read_series(h5: Path, name: str) -> tuple[np.ndarray, list[float], list[np.ndarray]]:
     """Node coordinates, times and values of one function of an XDMF/HDF5 time series
     written by FieldWriter (serial reading, e.g. on rank 0 of a demo)."""

@@ -144,16 +144,12 @@ def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool 
     return png, [kind for kind, _ in panels]
 
 
-# a 6-node triangle as XDMF's Triangle_6 stores it (vertices 0-2, then the midside nodes of
-# edges 01, 12, 20) as 4 linear ones, so the cut follows the P2 surface at its nodes
-_SUB_TRIANGLES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])
-
-
 def plane_cut(X: np.ndarray, x: np.ndarray, cells: np.ndarray, c: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Segments (k, 2, 3) where the plane through ``c`` with normal ``n`` cuts the reference
     surface (nodes X, triangles ``cells`` of 3 or 6 nodes), placed on the deformed nodes ``x``:
     the material curve the plane cuts out of the reference, as it is deformed."""
-    tri = cells[:, _SUB_TRIANGLES].reshape(-1, 3) if cells.shape[1] == 6 else cells[:, :3]
+    from shellwave.io import linear_triangles
+    tri = linear_triangles(cells)
     d = ((X - c) @ n)[tri]
     side = d >= 0.0
     cut = side.any(axis=1) & ~side.all(axis=1)
