@@ -251,7 +251,8 @@ def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=
         return _run_coupled(scene, out, overwrite, comm, base, resume, stop_after, hold, extend)
 
 
-EXTENDABLE = ("time.t_end", "time.crossings")
+# the end, and solver choices that change the result only within the solver's tolerance
+EXTENDABLE = ("time.t_end", "time.crossings", "coupling.ground_jacobian")
 
 
 def _extended(data: dict, extend: list[str] | None) -> dict:

@@ -154,6 +154,7 @@ class CoupledShell:
                       "slow_chords": 0, "ground_solves": 0, "unsynced_outputs": 0}
         self._refresh = True
         self._skip_fresh = self._fresh_backoff = 0
+        self._skip_ground = self._ground_backoff = 0
         self._skip_predict = self._predict_backoff = 0
         self._chord_slow = None
         self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
@@ -257,7 +258,8 @@ class CoupledShell:
             limit = max(limit, 0.5 * self._refresh_cost / self._iter_cost)
         return limit
 
-    def _chord_test(self, snes, its, norms, budget: bool = True, f0: float | None = None):
+    def _chord_test(self, snes, its, norms, budget: bool = True, f0: float | None = None,
+                    limit: float | None = None):
         """SNES convergence test of a chord attempt: PETSc's default test (rtol, atol, max_it)
         plus a budget. A chord that will not converge within the refresh limit (rate from its
         last two iterations) leads to a refresh after the solve anyway, so when more than 3
@@ -292,7 +294,7 @@ class CoupledShell:
             rho = math.sqrt(f[-1] / f[-3])  # two steps: chord residuals alternate
             target = max(rtol * f[0], atol)
             left = math.inf if rho >= 1.0 else math.log(target / fnorm) / math.log(rho)
-            if left > 3 and its + left > self._refresh_limit():
+            if left > 3 and its + left > (self._refresh_limit() if limit is None else limit):
                 self._chord_slow = (its, its + left)
                 return R.DIVERGED_MAX_IT
         return R.ITERATING
@@ -316,7 +318,12 @@ class CoupledShell:
         # the shell's part at the predictor, then does the same.
         split = sh._J_ground is not None
         if split:
-            attempts = (["fresh"] if self._refresh else ["chord", "ground"]) + ["newton"]
+            # where the shell's own nonlinearity, not the ground's, stalls the chord (measured on
+            # the walking prism: Newton in 2, "ground" up to 30) the "ground" attempt stops as a
+            # slow chord does and is skipped for the next 1, 2, 4, 8 solves while that goes on
+            ground = [] if self._skip_ground > 0 else ["ground"]
+            self._skip_ground = max(self._skip_ground - 1, 0)
+            attempts = (["fresh"] if self._refresh else ["chord"] + ground) + ["newton"]
         else:
             middle = [] if sh.opt.ground is not None or self._skip_fresh > 0 else ["fresh"]
             self._skip_fresh = max(self._skip_fresh - 1, 0)
@@ -337,8 +344,9 @@ class CoupledShell:
             if sh.u_prev is not None:
                 sh.u_prev.x.array[:] = u_start
             self._chord_slow = None
-            test = {"chord": self._chord_test, "fresh": partial(self._chord_test, budget=False),
-                    "ground": partial(self._chord_test, budget=False, f0=f0)}
+            test = {"chord": self._chord_test,
+                    "fresh": partial(self._chord_test, budget=split, limit=self.opt.refresh_its),
+                    "ground": partial(self._chord_test, f0=f0, limit=self.opt.refresh_its)}
             sh.snes.setConvergenceTest(test.get(how, "default"))
             newton_ls = self._newton_ls if how.startswith("newton") else None
             if newton_ls:
@@ -361,6 +369,8 @@ class CoupledShell:
                 per_it = self.mesh.comm.allreduce((time.perf_counter() - t0) / max(sh.snes.getIterationNumber(), 1),
                                                   op=MPI.MAX)
                 self._ground_cost = per_it if self._ground_cost is None else 0.5 * (self._ground_cost + per_it)
+                self._ground_backoff = 0 if its >= 0 else max(2 * self._ground_backoff, 1)
+                self._skip_ground = min(self._ground_backoff, 8)
             if its >= 0 and how in ("ground", "fresh") and split:
                 self.stats["ground_solves"] += 1
                 self._refresh = its > self.opt.refresh_its  # the shell's part grew stale

@@ -143,3 +143,17 @@ def test_adaptive_needs_a_coupled_ts_scene(scene, overrides, match):
         scenes.load(scene, overrides)
     assert "\n" not in str(e.value)
     assert scenes.load("starfish", ["time.adaptive=true", "chemistry.scheme=bdf2"]).time.adaptive
+
+
+def test_resume_may_change_the_end_and_the_ground_chord_only():
+    """--resume --set: the end time, and the ground chord's strategy (it moves the result only
+    within the shell tolerance: benchmarks/walking_solver.py); anything else is refused."""
+    from shellwave.coupled_run import _extended
+    data = scenes.load("walking-sphere").as_dict()
+    new = scenes.from_dict(_extended(data, ["time.t_end=900", "coupling.ground_jacobian=kept"]))
+    assert new.time.t_end == 900 and new.coupling.ground_jacobian == "kept"
+    assert scenes.load("walking-sphere").coupling.ground_jacobian == "split"
+    with pytest.raises(InputError, match="coupling.mode cannot change on resume"):
+        _extended(data, ["coupling.mode=insensitive"])
+    with pytest.raises(InputError, match="coupling.ground_jacobian: 'lu' is not one of"):
+        scenes.from_dict(_extended(data, ["coupling.ground_jacobian=lu"]))
