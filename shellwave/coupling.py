@@ -288,6 +288,9 @@ class CoupledShell:
             return R.CONVERGED_FNORM_RELATIVE
         if its >= max_it:
             return R.DIVERGED_MAX_IT
+        if limit is not None and not budget and its >= limit:
+            self._chord_slow = (its, math.inf)
+            return R.DIVERGED_MAX_IT
         if its >= 2 and not budget:
             return R.DIVERGED_DTOL if f[-1] >= f[-3] else R.ITERATING
         if its >= 2:
@@ -319,8 +322,11 @@ class CoupledShell:
         split = sh._J_ground is not None
         if split:
             # where the shell's own nonlinearity, not the ground's, stalls the chord (measured on
-            # the walking prism: Newton in 2, "ground" up to 30) the "ground" attempt stops as a
-            # slow chord does and is skipped for the next 1, 2, 4, 8 solves while that goes on
+            # the walking prism: Newton in 2, "ground" up to 30) the "ground" attempt stops after
+            # refresh_its iterations and is skipped for the next 1, 2, 4, 8 solves while that goes
+            # on. (Not a chord's rate test: like Newton's, its early iterations are slow, the
+            # later ones fast; stopped by that test after 2, Newton then took 4–9 from the
+            # predictor, measured on the walking sphere past its 4th firing.)
             ground = [] if self._skip_ground > 0 else ["ground"]
             self._skip_ground = max(self._skip_ground - 1, 0)
             attempts = (["fresh"] if self._refresh else ["chord"] + ground) + ["newton"]
@@ -345,8 +351,8 @@ class CoupledShell:
                 sh.u_prev.x.array[:] = u_start
             self._chord_slow = None
             test = {"chord": self._chord_test,
-                    "fresh": partial(self._chord_test, budget=split, limit=self.opt.refresh_its),
-                    "ground": partial(self._chord_test, f0=f0, limit=self.opt.refresh_its)}
+                    "fresh": partial(self._chord_test, budget=False, limit=self.opt.refresh_its if split else None),
+                    "ground": partial(self._chord_test, budget=False, f0=f0, limit=self.opt.refresh_its)}
             sh.snes.setConvergenceTest(test.get(how, "default"))
             newton_ls = self._newton_ls if how.startswith("newton") else None
             if newton_ls:
@@ -373,7 +379,10 @@ class CoupledShell:
                 self._skip_ground = min(self._ground_backoff, 8)
             if its >= 0 and how in ("ground", "fresh") and split:
                 self.stats["ground_solves"] += 1
-                self._refresh = its > self.opt.refresh_its  # the shell's part grew stale
+                # the shell's part is renewed only by a Newton solve, where "ground" failed
+                # (measured, walking sphere: renewing it after a "ground" solve of more than 4
+                # iterations, 13 instead of 1 shell Jacobian in 20 steps, 1.32 s per step against 1.02)
+                self._refresh = False
                 return its
             if its >= 0:
                 # the kept LU is Newton's last: pinned shells refresh it at the next predictor
@@ -396,8 +405,8 @@ class CoupledShell:
                 u_chord, f0 = sh.u.x.array.copy(), self._chord_f[0]
             sh.u.x.array[:] = u_try
             if self._chord_slow is not None:
-                log.debug("shell: chord too slow at t=%.4g (%d iterations done, ~%.0f needed); fresh Jacobian",
-                          self.t, *self._chord_slow)
+                log.debug("shell: %s too slow at t=%.4g (%d iterations done, ~%.0f needed); next: %s", how,
+                          self.t, *self._chord_slow, attempts[k + 1] if k + 1 < len(attempts) else "none")
                 self.stats["slow_chords"] += 1
             elif k + 1 < len(attempts):
                 log.info("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,

@@ -502,7 +502,9 @@ for _mode in ("sensitive", "insensitive"):
         # absolute η of 0.1 at Y = 1 (0.1 at Y = 100 let the viscous force carry 25 % of the weight)
         shell={"Y": 100.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.001,
                "pins": "none"},
-        coupling={"mode": _mode})
+        # the stiffer prism's chord stalls on the shell's own nonlinearity, where Newton takes 2
+        # (benchmarks/walking_solver.py at 2084 cells: 0.64 s per step kept, 0.95 split)
+        coupling={"mode": _mode, "ground_jacobian": "kept"})
 
 DEFAULT_SCENE = "starfish"
 
