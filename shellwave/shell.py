@@ -232,11 +232,12 @@ class KoiterShell:
         self._E = fem.form(self.energy, jit_options=JIT)
         # the ground's part of the Jacobian alone: a chord keeps the shell's part and refreshes
         # this one at every iteration (the contact and stick/slip pattern change within a step)
-        # (times ±1: added to or taken from an assembled matrix of the full pattern)
-        self._ground_sign = fem.Constant(mesh, PETSc.ScalarType(1.0))
-        split = self._E_ground is not None and self.opt.split_ground_jacobian
-        self._J_ground = None if not split else fem.form(self._ground_sign * ufl.derivative(
-            ufl.derivative(self._E_ground, self.u, v), self.u, du), jit_options=JIT)
+        self._J_ground = None
+        if self._E_ground is not None and self.opt.split_ground_jacobian:
+            # times ±1: added to or taken from an assembled matrix of the full pattern
+            self._ground_sign = fem.Constant(mesh, PETSc.ScalarType(1.0))
+            self._J_ground = fem.form(self._ground_sign * ufl.derivative(
+                ufl.derivative(self._E_ground, self.u, v), self.u, du), jit_options=JIT)
         self._point_loads = self._locate_point_loads(point_loads)
         self._setup_volume()
         self._setup_snes()
@@ -536,9 +537,10 @@ class KoiterShell:
         self.jacobian_assemblies += 1
 
     def _add_ground(self, M, sign: float):
-        """M += sign × the ground's Jacobian at the current u (no new nonzeros)."""
+        """M += sign × the ground's Jacobian at the current u (no new nonzeros); the BC rows
+        and columns untouched (DOLFINx inserts, not adds, the diagonal: 1, as M has)."""
         self._ground_sign.value = sign
-        fem_petsc.assemble_matrix(M, self._J_ground, self.bcs, diag=0.0)
+        fem_petsc.assemble_matrix(M, self._J_ground, self.bcs, diag=1.0)
         M.assemble()
 
     def _ground_update(self, x):

@@ -97,13 +97,20 @@ def test_split_ground_jacobian_after_a_rigid_shift(plate):
     """The coupled chord's Jacobian (KoiterShell._ground_update): the shell's part kept from
     an assembly at u₁, the ground's at u₂. A rigid shift leaves the shell's part unchanged
     (stretching and bending see only differences), so at u₂ = u₁ + shift it must be the full
-    Jacobian at u₂, while the ground's part has changed (the plate pressed in, slid by ~ε)."""
+    Jacobian at u₂, while the ground's part has changed (the plate pressed in, slid by ~ε).
+    One node is pinned, so that the BC rows (identity) are checked too."""
     _, ground, _ = plate
+    from mpi4py import MPI
     from shellwave import meshes
+    from shellwave.shell import pin_points
     surf = meshes.build("strip", size=1.0, order=2, length=4.0, b=2.0)
+    x = surf.mesh.geometry.x
+    corner = x[np.argmin(x[:, 0] + x[:, 1])] if len(x) else np.full(3, np.inf)
+    key = surf.mesh.comm.allreduce((float(corner[0] + corner[1]), tuple(corner)), op=MPI.MIN)
     mat = Material(Y=1.0, h=0.1)
     sh = KoiterShell(surf.mesh, mat, options=ShellOptions(ground=ground, viscosity=ETA, split_ground_jacobian=True,
-                                                          gravity=(ground.rho, ground.g, -ground.n)))
+                                                          gravity=(ground.rho, ground.g, -ground.n)),
+                     bcs=lambda V: pin_points(V, [(key[1], (0, 1))]))
     h = mat.h
     sh._jacobian_impl(sh.x)
     J1 = sh.A.copy()
