@@ -138,6 +138,15 @@ def _jsonable(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
+def read_summary(run: Path) -> dict:
+    """A finished run's summary: that of its last resumed part (summary-resume-NNNNNN.json, the
+    largest NNNNNN: the firing times, pulses and ranges of the whole run; its wall times are
+    that part's), else summary.json."""
+    run = Path(run)
+    resumed = sorted(run.glob("summary-resume-[0-9]*.json"), key=lambda p: int(p.stem.rsplit("-", 1)[1]))
+    return json.loads((resumed[-1] if resumed else run / "summary.json").read_text())
+
+
 # a 6-node triangle as XDMF's Triangle_6 stores it (vertices 0-2, then the midside nodes of
 # edges 01, 12, 20: not DOLFINx's own order) as 4 linear ones
 TRIANGLE6_SPLIT = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])

@@ -106,13 +106,14 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
     """Fig. 3a from finished runs: distance/R against t/T per shape, both modes on one axis,
     with the contact patch area and the max penetration/h below it.
 
-    ``runs`` maps (shape, mode) to a run folder; returns the rows of WALKING_TABLE (rank 0 only:
-    reads files, writes ``png``)."""
-    import json
+    ``runs`` maps (shape, mode) to a run folder (a resumed run: its last summary); returns the
+    rows of WALKING_TABLE (rank 0 only: reads files, writes ``png``)."""
     from pathlib import Path
 
     import matplotlib
     matplotlib.use("Agg")
+
+    from shellwave.io import read_summary
     import matplotlib.pyplot as plt
 
     shapes = list(dict.fromkeys(s for s, _ in runs))
@@ -126,7 +127,7 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
             if (shp, mode) not in runs:
                 continue
             out = Path(runs[(shp, mode)])
-            s = json.loads((out / "summary.json").read_text())
+            s = read_summary(out)
             loco = s["locomotion"]
             data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
             ell = s["scene"]["mesh"].get("R") or s["scene"]["mesh"].get("a")

@@ -12,7 +12,6 @@ shell on the ground the distance walked and normal force / weight (locomotion.cs
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -61,7 +60,8 @@ def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool 
         raise InputError(f"--output: '{png}' must end in .png")
     if png.exists() and not overwrite:
         raise InputError(f"--output: '{png}' exists; pass --overwrite to replace it")
-    summary = json.loads(summary_path.read_text())
+    from shellwave.io import read_summary
+    summary = read_summary(run)  # a resumed run: its last part's (t_final of the whole run)
 
     import matplotlib
     matplotlib.use("Agg")

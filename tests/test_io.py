@@ -40,3 +40,14 @@ def test_field_writer_interpolates_to_geometry_degree_and_refuses_nan(sphere_p2,
     with pytest.raises(SolverError, match="non-finite"):
         w.write(1.0)
     w.close()
+
+
+def test_read_summary_takes_the_last_resumed_part(tmp_path):
+    """A resumed run's figures use its last summary (the whole run's pulses and t_final)."""
+    import json
+    from shellwave.io import read_summary
+    (tmp_path / "summary.json").write_text(json.dumps({"t_final": 300.0}))
+    assert read_summary(tmp_path)["t_final"] == 300.0
+    for step, t in ((933, 1400.0), (300, 850.0)):
+        (tmp_path / f"summary-resume-{step:06d}.json").write_text(json.dumps({"t_final": t}))
+    assert read_summary(tmp_path)["t_final"] == 1400.0
