@@ -483,6 +483,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                   "negative_curvature_steps": cs.shell.negative_curvature_steps,
                   # work of the whole run (start and output solves included), machine-independent
                   "residual_assemblies": cs.shell.counts["residual"], "jacobian_assemblies": cs.shell.counts["jacobian"],
+                  **({"ground_jacobian_assemblies": cs.shell.counts["ground_jacobian"]} if cs.shell.split_ground else {}),
                   "lu_factorisations_all_solvers": int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]
                                                        - lu_count0),
                   "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1),
