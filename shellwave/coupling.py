@@ -242,13 +242,13 @@ class CoupledShell:
         if its > 0:
             per_it = iter_t / its
             self._iter_cost = per_it if self._iter_cost is None else 0.5 * (self._iter_cost + per_it)
-        if sh._J_ground is None and its > self._refresh_limit():
+        if not sh.split_ground and its > self._refresh_limit():
             self._refresh = True
         return its
 
     def _refresh_limit(self) -> float:
         limit = self.opt.refresh_its
-        if self.shell._J_ground is not None:
+        if self.shell.split_ground:
             # the next attempt costs a factorisation per iteration, not a refresh; it takes
             # 2–4 (measured, walking sphere at 2272 cells)
             if self._ground_cost and self._iter_cost:
@@ -319,7 +319,7 @@ class CoupledShell:
         # sphere at 2272 cells: the residuals of Newton's to 2 digits, without its shell
         # assembly), continuing from the chord's last iterate. A refresh ("fresh") assembles
         # the shell's part at the predictor, then does the same.
-        split = sh._J_ground is not None
+        split = sh.split_ground
         if split:
             # where the shell's own nonlinearity, not the ground's, stalls the chord (measured on
             # the walking prism: Newton in 2, "ground" up to 30) the "ground" attempt stops after

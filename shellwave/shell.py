@@ -486,6 +486,12 @@ class KoiterShell:
         self._g.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         fem_petsc.set_bc(self._g, self.bcs, alpha=0.0)
 
+    @property
+    def split_ground(self) -> bool:
+        """Whether the ground's Jacobian is a form of its own (``ShellOptions.split_ground_jacobian``
+        with a ground): a chord may then refresh only that part."""
+        return self._J_ground is not None
+
     def request_jacobian(self) -> None:
         """With ``reuse_jacobian``: assemble (and so re-factorise) at the next iteration."""
         self._jacobian_stale = True
