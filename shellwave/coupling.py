@@ -378,12 +378,11 @@ class CoupledShell:
                 self._ground_backoff = 0 if its >= 0 else max(2 * self._ground_backoff, 1)
                 self._skip_ground = min(self._ground_backoff, 8)
             if its >= 0 and how in ("ground", "fresh") and split:
-                self.stats["ground_solves"] += 1
                 # the shell's part is renewed only by a Newton solve, where "ground" failed
                 # (measured, walking sphere: renewing it after a "ground" solve of more than 4
-                # iterations, 13 instead of 1 shell Jacobian in 20 steps, 1.32 s per step against 1.02)
-                self._refresh = False
-                return its
+                # iterations, 13 instead of 1 shell Jacobian in 20 steps, 1.32 s per step against 1.02);
+                # on the ground the block below keeps the LU (no refresh)
+                self.stats["ground_solves"] += 1
             if its >= 0:
                 # the kept LU is Newton's last: pinned shells refresh it at the next predictor
                 # ("fresh"); on the ground the next solve tries a chord on it first (measured on
