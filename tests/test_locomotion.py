@@ -93,8 +93,9 @@ def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
         assert diff < tol, (k, diff, tol)
     split_stats, kept_stats = (json.loads((d / "summary.json").read_text())["shell"] for d in (walking_run, kept))
     assert split_stats["ground_solves"] > 0 and kept_stats["ground_solves"] == 0
-    # each "ground" solve assembles the ground's part at least once; "kept" never builds it
-    assert split_stats["ground_jacobian_assemblies"] >= split_stats["ground_solves"]
+    # split assembles the ground's part alone ("ground" iterations; "fresh" after its first);
+    # "kept" never builds it
+    assert split_stats["ground_jacobian_assemblies"] > 0
     assert "ground_jacobian_assemblies" not in kept_stats
 
 
