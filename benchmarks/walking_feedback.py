@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shellwave.io import linear_triangles, read_series
+from shellwave.io import linear_triangles, read_series, read_summary
 
 WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 
@@ -82,7 +82,7 @@ def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict
 
 
 def front_speed(run: Path) -> dict:
-    s = json.loads((run / "summary.json").read_text())
+    s = read_summary(run)  # a resumed run: the whole run's firings and period
     p0 = np.asarray(s["chemistry"]["origin"], float)
     X, _, values = read_series(run / "arrival.h5", "arrival_crossing")
     a = values[-1].ravel()
