@@ -236,40 +236,63 @@ class SurfaceChemistry:
         if self.scheme != "leapfrog":
             self._integrator.restore_history(snap["history"])
 
-    def carry_rate(self, u_before: np.ndarray) -> None:
-        """Carry c_t across a change of the geometry from ``u_before`` to the displacement's
-        current value so that every ∫ φ c_t dA is unchanged: v ← M(u)⁻¹ M(u_before) v, the
-        exact step of ∂_t(J c_t) = 0 while the surface moves (coupling.wave_form =
-        "conservative"). Without it (the material form J c_tt) a surface whose area shrinks
-        where c rises drains ∫ c_t dA by ∫ c_t ∂_t(dA) at every step. Built on first use."""
-        if self.model.name != "telegraph" or self.displacement is None:
-            raise InputError("coupling.wave_form: 'conservative' needs the telegraph model on a deforming surface")
+    def carry_with_area(self, u_before: np.ndarray) -> None:
+        """Carry the densities across a change of the geometry from ``u_before`` to the
+        displacement's current value so that every ∫ φ q dA is unchanged: q ← M(u)⁻¹ M(u_before) q,
+        the exact step of ∂_t(J q) = 0 while the surface moves (coupling.wave_form =
+        "conservative"). Telegraph: q = c_t, so (1/J) ∂_t(J c_t) + α c_t = γ² Δc; without it
+        (the material form J c_tt) a surface whose area shrinks where c rises drains ∫ c_t dA by
+        ∫ c_t ∂_t(dA) at every step. FHN: q = c and w, amounts per area, so
+        (1/J) ∂_t(J c) = γ² Δc + f(c) − w and (1/J) ∂_t(J w) = ε(c − κw): a contracting surface
+        concentrates both (IMEX BDF2's yⁿ⁻¹ is carried too, so its history is on the surface
+        of the coming step). Built on first use."""
+        if self.displacement is None or self.scheme == "leapfrog":
+            raise InputError("coupling.wave_form: 'conservative' needs a deforming surface and a scheme other than leapfrog")
+        fhn = self.model.name != "telegraph"
         if not hasattr(self, "_carry"):
             geom = fem.Function(self.displacement.function_space)
-            c, p = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
-            form = fem.form(mass_density(metric(self.mesh, geom), c, p) * self.dx)
+            space = self.W if fhn else self.V
+            q, p = ufl.TrialFunction(space), ufl.TestFunction(space)
+            form = fem.form(mass_density(metric(self.mesh, geom), ufl.inner(q, p), 1.0) * self.dx)
             A = fem_petsc.create_matrix(form)
             ksp = PETSc.KSP().create(self.mesh.comm)
             ksp.setType("cg")
             ksp.getPC().setType("jacobi")
             ksp.setTolerances(rtol=1e-12, atol=0.0, max_it=1000)
-            self._carry = (geom, form, A, ksp, A.createVecLeft(), A.createVecRight())
-        geom, form, A, ksp, b, x = self._carry
+            self._carry = (geom, form, A, ksp)
+        geom, form, A, ksp = self._carry
+        integ = self._integrator
+        if not fhn:
+            vecs = [self.second.x.petsc_vec]
+        elif isinstance(integ, IMEXBDF2):
+            vecs = [integ.x, integ.x_prev]
+        else:
+            fem_petsc.assign(self.state, integ.x)
+            vecs = [integ.x]
+        rhs = []
         for vals in (u_before, None):
             geom.x.array[:] = self.displacement.x.array if vals is None else vals
             A.zeroEntries()
             fem_petsc.assemble_matrix(A, form)
             A.assemble()
             if vals is not None:
-                A.mult(self.second.x.petsc_vec, b)
+                for v in vecs:
+                    rhs.append(A.createVecLeft())
+                    A.mult(v, rhs[-1])
         ksp.setOperators(A)
-        x.array[:] = self.second.x.petsc_vec.array
-        ksp.solve(b, x)
-        if ksp.getConvergedReason() <= 0:
-            raise SolverError(f"wave_form: the mass solve did not converge ({ksp.getConvergedReason()})")
-        self.second.x.petsc_vec.array[:] = x.array
-        self.second.x.scatter_forward()
-        self._push()
+        for v, b in zip(vecs, rhs):
+            ksp.solve(b, v)  # the old values are the initial guess
+            if ksp.getConvergedReason() <= 0:
+                raise SolverError(f"wave_form: the mass solve did not converge ({ksp.getConvergedReason()})")
+            v.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        if not fhn:
+            self.second.x.scatter_forward()
+            self._push()
+            return
+        fem_petsc.assign(integ.x, self.state)  # not set_state: that would restart BDF2
+        self.state.x.scatter_forward()
+        for f, idx in zip((self.c, self.second), self._sub):
+            f.x.array[:] = self.state.x.array[idx]
 
     def total(self) -> float:
         """Total concentration ∫ c dA on the current surface."""

@@ -114,7 +114,8 @@ def active_terms(cs: CoupledShell) -> list[str]:
     from shellwave.simulation import active_terms as chem_terms
     return chem_terms(cs.chem) + [f"shell: {t}" for t in cs.shell.terms] + [
         f"coupling: {cs.opt.mode}, {cs.opt.splitting if cs.opt.mode == 'sensitive' else 'one-way'}"] + (
-        ["chemistry: conservative wave form (c_t carried with the area)"] if cs.opt.wave_form == "conservative" else [])
+        [f"chemistry: conservative form ({'c_t' if cs.model.name == 'telegraph' else 'c and w'} carried with the area)"]
+        if cs.opt.wave_form == "conservative" else [])
 
 
 @contextmanager

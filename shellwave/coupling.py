@@ -82,8 +82,9 @@ class CouplingOptions:
     shell_rtol: float = 1e-3   # measured: kymograph change 4e-4 vs 1e-8 (dt error 1.6e-2), 38 % faster
     shell_atol: float = 1e-12
     adaptive_tol: float | None = None  # if set: substeps <= dt chosen by the chemistry's local error
-    # "material": c_tt at fixed material points (MODEL.md §1.4 as written); "conservative":
-    # (1/J) ∂_t(J c_t), so ∫ c_t dA changes only by the damping while the surface moves
+    # "material": the time derivatives at fixed material points (MODEL.md §1.4 as written);
+    # "conservative": of the amounts per area, (1/J) ∂_t(J c_t) (telegraph) or (1/J) ∂_t(J c),
+    # (1/J) ∂_t(J w) (FHN), so a moving surface does not drain or create them
     wave_form: str = "material"
 
     def __post_init__(self):
@@ -621,7 +622,7 @@ class CoupledShell:
         """After a shell solve that the next chemistry step will see."""
         self._geometry_changed()
         if self.opt.wave_form == "conservative":
-            self.chem.carry_rate(self.u_old)  # u_old: the geometry before this solve
+            self.chem.carry_with_area(self.u_old)  # u_old: the geometry before this solve
 
     def _raw_step(self, dt: float) -> None:
         if self._midpoint:

@@ -170,9 +170,10 @@ class CouplingSection(Section):
                                      "contact and friction part at every iteration (re-factorised); 'kept' "
                                      "chords keep the whole LU")
     wave_form: str = _spec("material", choices=("material", "conservative"),
-                           doc="telegraph, sensitive mode: 'material' c_tt at fixed material points (MODEL.md "
-                               "as written); 'conservative' (1/J) ∂_t(J c_t), which keeps ∫ c_t dA from draining "
-                               "where the surface contracts")
+                           doc="sensitive mode: 'material' time derivatives at fixed material points (MODEL.md "
+                               "as written); 'conservative' of the amounts per area: (1/J) ∂_t(J c_t) (telegraph: "
+                               "∫ c_t dA does not drain where the surface contracts), (1/J) ∂_t(J c) and "
+                               "(1/J) ∂_t(J w) (FHN: a contracting surface concentrates c and w)")
 
 
 @dataclass
@@ -339,8 +340,6 @@ def from_dict(data: dict) -> Scene:
             raise InputError("shell.viscosity: a shell on the ground needs viscosity > 0 (overdamped settling)")
     coupling = CouplingSection.from_dict(data.get("coupling", {})) if has_shell else None
     if coupling is not None and coupling.wave_form == "conservative":
-        if chem.model != "telegraph":
-            raise InputError("coupling.wave_form: 'conservative' is for the telegraph model (FHN has no c_t state)")
         if coupling.mode != "sensitive":
             raise InputError("coupling.wave_form: 'conservative' needs coupling.mode = 'sensitive'")
     return Scene(name=name, description=str(data.get("description", "")),

@@ -187,3 +187,44 @@ def test_unstable_imex_step_says_so(sphere_p2):
     with pytest.raises(SolverError, match="unstable at dt=50; reduce time.dt"):
         for _ in range(40):
             chem.step()
+
+
+def _integrals(chem, fields):
+    from mpi4py import MPI
+    return [chem.mesh.comm.allreduce(fem.assemble_scalar(fem.form(chem.g.area * f * chem.dx)), op=MPI.SUM)
+            for f in fields]
+
+
+def test_fhn_carry_with_area_concentrates_c_and_w_and_its_history(sphere_p2):
+    """coupling.wave_form = 'conservative' for FHN: across a change of the geometry c, w and IMEX
+    BDF2's yⁿ⁻¹ keep their amounts ∫ q φ dA for every φ. Uniform dilation by λ (exact on the P2
+    sphere) divides them by λ²; a non-uniform one keeps ∫ c dA and ∫ w dA; BDF2 is not restarted."""
+    mesh = sphere_p2.mesh
+    u = fem.Function(fem.functionspace(mesh, ("Lagrange", 2, (3,))))
+    chem = SurfaceChemistry(mesh, FitzHughNagumo(), dt=0.5, degree=1, displacement=u)
+    chem.set_initial(lambda x: 0.5 + 0.3 * x[2], lambda x: 0.02 + 0.01 * x[0])
+    for _ in range(2):
+        chem.step()
+    integ = chem._integrator
+    before = [chem.c.x.array.copy(), chem.second.x.array.copy(), integ.x_prev.getArray().copy()]
+    steps = integ.steps
+    lam = 0.9
+    u.interpolate(lambda x: (lam - 1.0) * x)
+    chem.geometry_changed()
+    chem.carry_with_area(np.zeros_like(u.x.array))
+    after = [chem.c.x.array, chem.second.x.array, integ.x_prev.getArray()]
+    for b, a in zip(before, after):
+        assert np.allclose(a, b / lam**2, rtol=1e-9, atol=0), np.max(np.abs(a - b / lam**2))
+    assert np.allclose(integ.x.getArray(), chem.state.x.petsc_vec.getArray(), rtol=0, atol=0)
+    assert integ.steps == steps  # the step after the carry is a BDF2 step, not a restart
+    # non-uniform: the amounts stay, the densities change
+    u_before = u.x.array.copy()
+    totals = _integrals(chem, (chem.c, chem.second))
+    c_before = chem.c.x.array.copy()
+    u.interpolate(lambda x: (lam - 1.0) * x + 0.2 * np.array([x[0] * x[2], 0 * x[0], -x[2] ** 2]))
+    chem.geometry_changed()
+    chem.carry_with_area(u_before)
+    assert np.allclose(_integrals(chem, (chem.c, chem.second)), totals, rtol=1e-9, atol=0)
+    assert np.max(np.abs(chem.c.x.array - c_before)) > 1e-2
+    chem.step()
+    assert np.all(np.isfinite(chem.c.x.array))

@@ -354,8 +354,9 @@ def test_conservative_wave_form_is_validated():
         scenes.load("starfish", TINY + ["coupling.wave_form=lagrangian"])
     with pytest.raises(InputError, match="coupling.wave_form: 'conservative' needs coupling.mode"):
         scenes.load("starfish", TINY + ["coupling.wave_form=conservative", "coupling.mode=insensitive"])
-    with pytest.raises(InputError, match="coupling.wave_form: 'conservative' is for the telegraph"):
-        scenes.load("walking-sphere", ["coupling.wave_form=conservative"])
+    with pytest.raises(InputError, match="coupling.wave_form: 'conservative' needs coupling.mode"):
+        scenes.load("walking-sphere-insensitive", ["coupling.wave_form=conservative"])
+    assert scenes.load("walking-sphere", ["coupling.wave_form=conservative"]).coupling.wave_form == "conservative"
 
 
 def _started(scene, comm):
