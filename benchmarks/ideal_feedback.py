@@ -16,6 +16,14 @@ metric from a displacement and this metric is not the metric of any displacement
 reference frame (least-squares fit of the first 0.5-crossing time against R·θ for
 15 ≤ R·θ ≤ 30, benchmarks/walking_feedback.py's fit) is printed per mesh size and A_C; A_C = 0 is
 the rigid sphere (equal to `shellwave run fhn-sphere` with the same settings). Serial.
+
+    python benchmarks/ideal_feedback.py --periods [--A-C 0 0.1 0.2]
+
+The period, which the origin's local limit cycle sets, in the same ideal limit: the FHN ODE
+(no diffusion) in the material form (MODEL.md: J does not enter, so A_C cannot change it) and
+in the conservative form (coupling.wave_form = "conservative", amounts per area:
+∂_t(J c) = J (f(c) − w) with J = e^{−A_C c}, i.e. c_t = (f(c) − w)/(1 − A_C c), and w carried
+too or not), from the last three upward crossings of c = 0.5 over t ≤ 6000.
 """
 
 import argparse
@@ -75,12 +83,36 @@ def front_speed(size: float, A_C: float, dt: float) -> tuple[float, int]:
     return fit["speed"], mesh.topology.index_map(2).size_global
 
 
+def local_period(A_C: float, carry_w: bool) -> float:
+    """Limit-cycle period of the conservative-form FHN ODE in the ideal limit J = e^{−A_C c}."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y):
+        c, w = y
+        ct = (c * (1 - c) * (c - NU) - w) / (1 - A_C * c)   # d(Jc)/dt = J (f − w)
+        return [ct, EPS * (c - KAPPA * w) + (A_C * w * ct if carry_w else 0.0)]  # d(Jw)/dt = J ε(c − κw)
+
+    s = solve_ivp(rhs, (0.0, 6000.0), [1e-3, 0.0], rtol=1e-10, atol=1e-12, max_step=0.5)
+    c = s.y[0]
+    up = s.t[1:][(c[:-1] < 0.5) & (c[1:] >= 0.5)]
+    return float(np.mean(np.diff(up)[-3:]))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sizes", type=float, nargs="+", default=[6.0, 3.0, 1.5])
     p.add_argument("--A-C", dest="A_C", type=float, nargs="+", default=[0.0, 0.1, 0.2])
     p.add_argument("--dt", type=float, default=1.0)
+    p.add_argument("--periods", action="store_true", help="the local limit cycle's period instead")
     a = p.parse_args()
+    if a.periods:
+        base = local_period(0.0, False)
+        print(f"material form (any A_C): {base:.2f}")
+        for A_C in a.A_C:
+            pc, pcw = local_period(A_C, False), local_period(A_C, True)
+            print(f"A_C={A_C:<5g} conservative, c carried: {pc:.2f} ({100 * (pc / base - 1):+.2f}%); "
+                  f"c and w carried: {pcw:.2f} ({100 * (pcw / base - 1):+.2f}%)", flush=True)
+        return
     print("size  cells   " + "  ".join(f"A_C={x:<5g}" for x in a.A_C) + "  (reference-frame speed; % vs A_C=0)")
     for size in a.sizes:
         speeds, cells = [], 0
