@@ -112,9 +112,9 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
 
     import matplotlib
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
     from shellwave.io import read_summary
-    import matplotlib.pyplot as plt
 
     shapes = list(dict.fromkeys(s for s, _ in runs))
     fig, axes = plt.subplots(3, len(shapes), figsize=(5.5 * len(shapes), 8.5), squeeze=False, sharex="col",
