@@ -106,7 +106,9 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
     """Fig. 3a from finished runs: distance/R against t/T per shape, both modes on one axis,
     with the contact patch area and the max penetration/h below it.
 
-    ``runs`` maps (shape, mode) to a run folder (a resumed run: its last summary); returns the
+    ``runs`` maps (shape, mode) to a run folder (a resumed run: its last summary), mode one of
+    "sensitive", "insensitive" and "conservative" (sensitive with coupling.wave_form =
+    "conservative"); each run's t is scaled by its own T; returns the
     rows of WALKING_TABLE (rank 0 only: reads files, writes ``png``)."""
     from pathlib import Path
 
@@ -123,7 +125,7 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
     for col, shp in enumerate(shapes):
         ax, ax_patch, ax_pen = axes[:, col]
         T = float("nan")
-        for mode, style in (("sensitive", "-"), ("insensitive", "--")):
+        for mode, style in (("sensitive", "-"), ("insensitive", "--"), ("conservative", ":")):
             if (shp, mode) not in runs:
                 continue
             out = Path(runs[(shp, mode)])
