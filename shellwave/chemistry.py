@@ -286,13 +286,11 @@ class SurfaceChemistry:
                 raise SolverError(f"wave_form: the mass solve did not converge ({ksp.getConvergedReason()})")
             v.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         if not fhn:
-            self.second.x.scatter_forward()
             self._push()
             return
-        fem_petsc.assign(integ.x, self.state)  # not set_state: that would restart BDF2
-        self.state.x.scatter_forward()
-        for f, idx in zip((self.c, self.second), self._sub):
-            f.x.array[:] = self.state.x.array[idx]
+        # not set_state, which would restart BDF2; its R(yⁿ⁻¹) = ∫ J f φ is an amount: unchanged
+        fem_petsc.assign(integ.x, self.state)
+        self._pull()
 
     def total(self) -> float:
         """Total concentration ∫ c dA on the current surface."""
