@@ -259,8 +259,8 @@ class SurfaceChemistry:
             ksp.setType("cg")
             ksp.getPC().setType("jacobi")
             ksp.setTolerances(rtol=1e-12, atol=0.0, max_it=1000)
-            self._carry = (geom, form, A, ksp)
-        geom, form, A, ksp = self._carry
+            self._carry = (geom, form, A, ksp, [A.createVecLeft() for _ in range(2)])
+        geom, form, A, ksp, rhs = self._carry
         integ = self._integrator
         if not fhn:
             vecs = [self.second.x.petsc_vec]
@@ -269,16 +269,14 @@ class SurfaceChemistry:
         else:
             fem_petsc.assign(self.state, integ.x)
             vecs = [integ.x]
-        rhs = []
         for vals in (u_before, None):
             geom.x.array[:] = self.displacement.x.array if vals is None else vals
             A.zeroEntries()
             fem_petsc.assemble_matrix(A, form)
             A.assemble()
             if vals is not None:
-                for v in vecs:
-                    rhs.append(A.createVecLeft())
-                    A.mult(v, rhs[-1])
+                for v, b in zip(vecs, rhs):
+                    A.mult(v, b)
         ksp.setOperators(A)
         for v, b in zip(vecs, rhs):
             ksp.solve(b, v)  # the old values are the initial guess
