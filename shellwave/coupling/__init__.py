@@ -1,0 +1,1 @@
+"""The chemo-mechanical operator splitting: one coupled step, step cuts, adaptive substeps."""

@@ -1,0 +1,1 @@
+"""Running a scene: build its objects, the time loop, output, diagnostics, checkpoints."""

@@ -1,0 +1,1 @@
+"""PETSc machinery: options, time steppers, the chemistry's and the shell's solvers, spectra."""
