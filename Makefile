@@ -19,7 +19,7 @@ demo: $(STAMP)
 
 test: test-serial test-parallel
 
-# Tests run coarse meshes: compile the shell forms at -O0 (4x faster JIT, see shellwave/shell.py).
+# Tests run coarse meshes: compile the shell forms at -O0 (4x faster JIT, see shellwave/solvers/shell.py).
 test-serial test-parallel: export SHELLWAVE_JIT_OPT ?= -O0
 
 # The serial tests in JOBS worker processes, a test file on one worker (its module fixtures are

@@ -17,8 +17,8 @@ import sys
 import shellwave  # noqa: F401
 from mpi4py import MPI
 
-from shellwave import scenes
-from shellwave.coupled_run import run_coupled
+from shellwave.config import scenes
+from shellwave.run.coupled import run_coupled
 
 
 def main():

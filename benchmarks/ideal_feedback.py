@@ -11,7 +11,7 @@ measure J = exp(-A_C c) of the time derivative and the reaction enters:
     ∫ J (c_t + w) φ + γ² ∫ ∇c·∇φ = ∫ J c(1-c)(c-ν) φ,    ∫ J (w_t - ε(c - κ w)) ψ = 0,
 
 i.e. c_t = γ² e^{A_C c} Δ₀c + f(c): diffusion is faster where c is high. The forms are the
-library's FHN forms (shellwave.chemistry) written out with J, because SurfaceChemistry takes its
+library's FHN forms (shellwave.solvers.chemistry) written out with J, because SurfaceChemistry takes its
 metric from a displacement and this metric is not the metric of any displacement. The front speed in the
 reference frame (least-squares fit of the first 0.5-crossing time against R·θ for
 15 ≤ R·θ ≤ 30, benchmarks/walking_feedback.py's fit) is printed per mesh size and A_C; A_C = 0 is
@@ -35,12 +35,12 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 from dolfinx import fem
 
-from shellwave import scenes
-from shellwave.chemistry import gaussian_pulse
-from shellwave.diagnostics import ArrivalTimes
-from shellwave.geodesics import distance_function, origin_point, resolve_method
-from shellwave.simulation import build_surface
-from shellwave.timestepping import IMEXBDF2
+from shellwave.config import scenes
+from shellwave.physics.reaction_diffusion import gaussian_pulse
+from shellwave.run.diagnostics import ArrivalTimes
+from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
+from shellwave.run.build import build_surface
+from shellwave.solvers.timestepping import IMEXBDF2
 from walking_feedback import fit_speed, polar_distance   # benchmarks/: the same fit
 
 GAMMA, NU, KAPPA, EPS = 0.2, -0.01, 1e-4, 0.005   # MODEL.md §2

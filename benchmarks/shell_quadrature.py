@@ -18,8 +18,8 @@ import numpy as np
 from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 
-from shellwave import meshes
-from shellwave.shell import KoiterShell, ShellOptions, fix_facets, pin_points
+from shellwave.geometry import meshes
+from shellwave.solvers.shell import KoiterShell, ShellOptions, fix_facets, pin_points
 from shellwave.verify import benchmarks as B
 from shellwave.verify.shells import deformed_nodes, incompatible_sphere_radius, sphere_fit, sphere_shell
 

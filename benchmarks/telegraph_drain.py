@@ -21,10 +21,10 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from shellwave import scenes
-from shellwave.io import read_series
-from shellwave.simulation import build_surface
-from shellwave.surface import metric
+from shellwave.config import scenes
+from shellwave.run.io import read_series
+from shellwave.run.build import build_surface
+from shellwave.physics.surface import metric
 
 
 def main(out: str) -> None:

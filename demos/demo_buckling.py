@@ -37,9 +37,10 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave import scenes, shape, simulation
-from shellwave.coupled_run import run_coupled
-from shellwave.io import read_series
+from shellwave.config import scenes
+from shellwave.run import shape, rigid as simulation
+from shellwave.run.coupled import run_coupled
+from shellwave.run.io import read_series
 
 # %% [markdown]
 # ## Parameters

@@ -34,9 +34,11 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave import geodesics, references, scenes
-from shellwave.coupled_run import run_coupled
-from shellwave.io import read_series, write_csv
+from shellwave.geometry import geodesics
+from shellwave.geometry import polyhedra
+from shellwave.config import scenes
+from shellwave.run.coupled import run_coupled
+from shellwave.run.io import read_series, write_csv
 from shellwave.verify.arrival import refocusing_modes
 
 # %% [markdown]
@@ -80,7 +82,7 @@ if comm.rank == 0:
         p0 = np.asarray(s["chemistry"]["origin"], float)
         surf = types.SimpleNamespace(kind=scene.mesh.kind, params=s["mesh"]["params"])
         verts, faces = geodesics.polyhedron(surf)
-        d = references.polyhedron_geodesic(verts, faces, p0, X)
+        d = polyhedra.polyhedron_geodesic(verts, faces, p0, X)
         gamma, sigma = scene.chemistry.gamma, scene.chemistry.sigma
         ok = (T >= 0) & (d > 3 * sigma)
         off = (T[ok] - d[ok] / gamma) / (sigma / gamma)

@@ -33,10 +33,10 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave import scenes
-from shellwave.coupled_run import run_coupled
+from shellwave.config import scenes
+from shellwave.run.coupled import run_coupled
 from shellwave.errors import SolverError
-from shellwave.io import read_series, write_csv
+from shellwave.run.io import read_series, write_csv
 
 # %% [markdown]
 # ## Parameters

@@ -32,9 +32,11 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave import meshes, references
-from shellwave.chemistry import SurfaceChemistry, Telegraph, gaussian_pulse
-from shellwave.diagnostics import gather_nodal
+from shellwave.geometry import meshes
+from shellwave.verify import references
+from shellwave.solvers.chemistry import SurfaceChemistry
+from shellwave.physics.reaction_diffusion import Telegraph, gaussian_pulse
+from shellwave.run.diagnostics import gather_nodal
 
 # %% [markdown]
 # ## Parameters

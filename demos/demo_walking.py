@@ -12,7 +12,7 @@
 # FitzHugh–Nagumo pulses (ν = −0.01: the rest state is unstable, so the origin fires again
 # and again) contract the rest metric of a shell that rests on a flat ground under gravity
 # (ρ = 0.01, g = 0.5). Contact is a smoothed penalty, friction a regularised Coulomb law
-# (shellwave/contact.py). Each pulse shifts the shell a little; we measure
+# (shellwave/physics/contact.py). Each pulse shifts the shell a little; we measure
 #
 # * the wave period T (firings of the origin, not assumed),
 # * the centroid's net displacement per pulse along the wave direction, and its sign,
@@ -32,10 +32,10 @@ from pathlib import Path
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave import scenes
-from shellwave.coupled_run import run_coupled
-from shellwave.io import write_csv
-from shellwave.locomotion import WALKING_TABLE, walking_figure
+from shellwave.config import scenes
+from shellwave.run.coupled import run_coupled
+from shellwave.run.io import write_csv
+from shellwave.run.locomotion import WALKING_TABLE, walking_figure
 
 # %% [markdown]
 # ## Parameters

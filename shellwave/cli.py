@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         opts[k] = val
     try:
         if args.command == "run":
-            from shellwave import scenes, simulation
+            from shellwave.config import scenes
+            from shellwave.run import rigid as simulation
             scene = None
             try:
                 if args.resume:
@@ -119,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "plot":
             _plot(args.run, args.output, overwrite=args.overwrite, comm=comm)
         elif args.command == "scenes":
-            from shellwave import scenes
+            from shellwave.config import scenes
             if comm.rank == 0:
                 for name, data in scenes.BUILTIN.items():
                     mark = " (default)" if name == scenes.DEFAULT_SCENE else ""
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             return runner.main(args, comm)
     except InputError as e:
         if comm.rank == 0:
-            from shellwave import io
+            from shellwave.run import io
             io.remove_empty_created()
             print(f"shellwave: error: {e}", file=sys.stderr)
         return 2
@@ -171,7 +172,7 @@ def _warn_unused(petsc_opts: dict[str, str], comm, scene_opts: dict | None = Non
     solver is set up or solves: timestepping.scoped_options records what was read)."""
     from petsc4py import PETSc
 
-    from shellwave.timestepping import USED_OPTIONS
+    from shellwave.solvers.petsc import USED_OPTIONS
 
     opts = PETSc.Options()
     unused = [k for k in petsc_opts if not opts.used(k)]
@@ -190,7 +191,7 @@ def _plot(run, png, *, overwrite: bool, comm) -> None:
 
     err = path = None
     if comm.rank == 0:
-        from shellwave import plots
+        from shellwave.analysis import plots
         try:
             path, _ = plots.overview(run, png, overwrite=overwrite)
         except InputError as e:
@@ -206,7 +207,7 @@ def _mesh(args, comm) -> None:
     import os
     from pathlib import Path
 
-    from shellwave import meshes
+    from shellwave.geometry import meshes
     from shellwave.errors import InputError, ShellwaveError
 
     out = Path(args.output)
@@ -216,7 +217,7 @@ def _mesh(args, comm) -> None:
         raise InputError(f"--output: '{out}' exists; pass --overwrite to replace it")
     if not out.parent.is_dir() or not os.access(out.parent, os.W_OK):
         raise InputError(f"--output: cannot write into '{out.parent}' (no such folder, or not writable)")
-    from shellwave.scenes import GEOMETRY_KEYS
+    from shellwave.config.scenes import GEOMETRY_KEYS
 
     geometry = {k: getattr(args, k) for k in GEOMETRY_KEYS if getattr(args, k) is not None}
     try:

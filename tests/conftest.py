@@ -21,13 +21,13 @@ def comm():
 
 @pytest.fixture(scope="session")
 def sphere_p2():
-    from shellwave import meshes
+    from shellwave.geometry import meshes
     return meshes.build("sphere", size=0.25, order=2)
 
 
 @pytest.fixture(scope="session")
 def sphere_p1():
-    from shellwave import meshes
+    from shellwave.geometry import meshes
     return meshes.build("sphere", size=0.15, order=1)
 
 

@@ -7,7 +7,8 @@ import pytest
 import ufl
 from dolfinx import fem
 
-from shellwave.chemistry import FitzHughNagumo, SurfaceChemistry, Telegraph
+from shellwave.physics.reaction_diffusion import FitzHughNagumo, Telegraph
+from shellwave.solvers.chemistry import SurfaceChemistry
 from shellwave.errors import InputError, SolverError
 
 pytestmark = pytest.mark.parallel

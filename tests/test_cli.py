@@ -191,7 +191,8 @@ def test_second_signal_inside_a_petsc_callback_aborts_in_one_line(monkeypatch, c
     ending in 'petsc4py.PETSc.Error: error code 101'). A real SNES callback raises it here."""
     from petsc4py import PETSc
 
-    from shellwave import cli, simulation
+    from shellwave.run import rigid as simulation
+    from shellwave import cli
 
     def interrupted_run(*args, **kwargs):
         snes = PETSc.SNES().create(PETSc.COMM_SELF)

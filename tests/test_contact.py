@@ -1,4 +1,4 @@
-"""Ground contact and friction (shellwave.contact) against their scalar laws.
+"""Ground contact and friction (shellwave.physics.contact) against their scalar laws.
 
 A flat plate on the ground translates rigidly (no elastic energy), so the finite-element
 solution must match the one-point balance exactly:
@@ -13,9 +13,9 @@ from dolfinx import fem
 from petsc4py import PETSc
 from scipy.optimize import brentq
 
-from shellwave.contact import Ground, resting_height
+from shellwave.physics.contact import Ground, resting_height
 from shellwave.errors import InputError
-from shellwave.shell import KoiterShell, Material, ShellOptions
+from shellwave.solvers.shell import KoiterShell, Material, ShellOptions
 
 pytestmark = pytest.mark.parallel
 
@@ -24,7 +24,7 @@ ETA = 1e-3  # η/Δt of the viscous increment
 
 @pytest.fixture(scope="module")
 def plate():
-    from shellwave import meshes
+    from shellwave.geometry import meshes
     surf = meshes.build("strip", size=1.0, order=2, length=4.0, b=2.0)
     mat = Material(Y=1.0, h=0.1)
     ground = Ground(normal=(0.0, 0.0, 1.0), height=resting_height(surf.mesh, (0, 0, 1)), rho=0.01, g=0.5,
@@ -101,8 +101,8 @@ def test_split_ground_jacobian_after_a_rigid_shift(plate):
     One node is pinned, so that the BC rows (identity) are checked too."""
     _, ground, _ = plate
     from mpi4py import MPI
-    from shellwave import meshes
-    from shellwave.shell import pin_points
+    from shellwave.geometry import meshes
+    from shellwave.solvers.shell import pin_points
     surf = meshes.build("strip", size=1.0, order=2, length=4.0, b=2.0)
     x = surf.mesh.geometry.x
     corner = x[np.argmin(x[:, 0] + x[:, 1])] if len(x) else np.full(3, np.inf)

@@ -1,4 +1,4 @@
-"""Coupled driver (shellwave.coupling, shellwave.coupled_run): terms left out, resume =
+"""Coupled driver (shellwave.coupling.splitting, shellwave.run.coupled): terms left out, resume =
 uninterrupted, step cutting, splitting order. Runs serially and on 2 ranks.
 
 One compiled shell variant is shared (sphere with volume penalty, the starfish forms);
@@ -12,10 +12,10 @@ import pytest
 
 import shellwave  # noqa: F401
 from mpi4py import MPI
-from shellwave import scenes
-from shellwave.coupled_run import build_coupled, run_coupled
+from shellwave.config import scenes
+from shellwave.run.coupled import build_coupled, run_coupled
 from shellwave.errors import InputError, SolverError
-from shellwave.simulation import build_surface
+from shellwave.run.build import build_surface
 
 pytestmark = pytest.mark.parallel
 
@@ -318,8 +318,8 @@ def _rate_integrals(form: str, comm, nsteps: int = 4) -> tuple[float, list[float
     """∫ c_t dA on the surface the chemistry last saw, after the start and after each step."""
     from dolfinx import fem
     from mpi4py import MPI
-    from shellwave.chemistry import gaussian_pulse
-    from shellwave.geodesics import distance_function, origin_point, resolve_method
+    from shellwave.physics.reaction_diffusion import gaussian_pulse
+    from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
     scene = scenes.load("starfish", TINY + [f"coupling.wave_form={form}"])
     surface = build_surface(scene, comm)
     cs = build_coupled(scene, surface)
@@ -360,8 +360,8 @@ def test_conservative_wave_form_is_validated():
 
 
 def _started(scene, comm):
-    from shellwave.chemistry import gaussian_pulse
-    from shellwave.geodesics import distance_function, origin_point, resolve_method
+    from shellwave.physics.reaction_diffusion import gaussian_pulse
+    from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
     surface = build_surface(scene, comm)
     cs = build_coupled(scene, surface)
     dist = distance_function(surface, origin_point(surface, "pole"), resolve_method(surface, "auto"))
@@ -375,7 +375,7 @@ def test_start_stopped_at_a_limit_point_goes_on_overdamped(starfish_run, comm, m
     at s = 0.94 of its initial pulse), overdamped steps carry the shell to the full initial
     concentration and the static Newton finishes: the same equilibrium as the plain start.
     Stand-in: a continuation that stops at s = 0.5."""
-    import shellwave.shell as shell_mod
+    import shellwave.solvers.shell as shell_mod
     scene, _, _ = starfish_run
     u_ref = _started(scene, comm).shell.u.x.array.copy()
 
@@ -450,7 +450,7 @@ def test_failure_after_a_converged_step_checkpoints_that_step(starfish_run, comm
     """A failure after step n converged (here at its output) leaves the state at step n: the
     checkpoint says step n at t_n, and the resumed run ends at t_end with the full step count."""
     from contextlib import contextmanager
-    from shellwave.coupling import CoupledShell
+    from shellwave.coupling.splitting import CoupledShell
     _, _, base = starfish_run
     scene = scenes.load("starfish", TINY + ["time.checkpoint_every=100"])  # no periodic checkpoint
     real = CoupledShell.synced

@@ -17,7 +17,7 @@ import dolfinx
 import dolfinx.geometry
 import ufl
 
-from shellwave import meshes
+from shellwave.geometry import meshes
 from shellwave.errors import InputError
 
 COMM = MPI.COMM_WORLD

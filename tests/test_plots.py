@@ -4,10 +4,11 @@ from pathlib import Path
 
 import pytest
 
-from shellwave import plots, scenes
-from shellwave.coupled_run import run_coupled
+from shellwave.analysis import plots
+from shellwave.config import scenes
+from shellwave.run.coupled import run_coupled
 from shellwave.errors import InputError
-from shellwave.simulation import run
+from shellwave.run.driver import run
 
 # the coupling tests' tiny starfish (same forms: no extra compile)
 TINY = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3",

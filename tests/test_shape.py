@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from shellwave import shape
+from shellwave.run import shape
 
 
 def test_mean_curvature_radius_of_sphere_and_spheroid():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from shellwave.errors import InputError, SolverError
-from shellwave.shell import Material
+from shellwave.solvers.shell import Material
 from shellwave.verify import load_all
 from shellwave.verify.shells import incompatible_sphere_radius
 
@@ -103,7 +103,7 @@ def test_area_ratio_finds_crushed_and_folded_elements(free_sphere):
 def test_strong_contraction_needs_and_gets_continuation():
     """A_C c = 3 (area to 5 %): plain Newton fails with a named reason; continuation converges
     to the exact compatible radius e^{-1.5}."""
-    from shellwave.shell import continuation
+    from shellwave.solvers.shell import continuation
     from shellwave.verify.shells import deformed_nodes, sphere_fit, sphere_shell
     sh = sphere_shell(0.4, petsc_options={"snes_max_it": 15})
     sh.A_C.value, sh.A_I.value = 3.0, 1 - np.exp(-1.5)
@@ -120,7 +120,7 @@ def test_strong_contraction_needs_and_gets_continuation():
 
 
 def test_thin_shell_and_curvature_inversion_converge_or_stop_cleanly():
-    from shellwave.shell import continuation
+    from shellwave.solvers.shell import continuation
     from shellwave.verify.shells import deformed_nodes, incompatible_sphere_radius, sphere_fit, sphere_shell
     thin = sphere_shell(0.4, thickness=1e-3)
     thin.A_C.value = 0.2
@@ -168,8 +168,8 @@ def test_hinge_angle_is_the_fold_angle_of_sharp_edges(kind, exact):
     from dolfinx import fem
     from mpi4py import MPI
 
-    from shellwave import meshes
-    from shellwave.shell import hinge_angle, kinematics
+    from shellwave.geometry import meshes
+    from shellwave.solvers.shell import hinge_angle, kinematics
 
     mesh = meshes.build(kind, size=0.25, order=1).mesh
     theta = hinge_angle(kinematics(mesh), ufl.FacetNormal(mesh))
@@ -199,7 +199,7 @@ def test_matrix_free_operator_with_a_kept_lu():
 
 def test_jit_flags_follow_the_cpu_and_the_environment(monkeypatch):
     import platform
-    from shellwave import shell
+    from shellwave.solvers import shell
     monkeypatch.delenv("SHELLWAVE_JIT_OPT", raising=False)
     monkeypatch.setattr(platform, "machine", lambda: "x86_64")
     monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3 | {"sse2"})

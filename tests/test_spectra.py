@@ -13,7 +13,8 @@ import shellwave  # noqa: F401  (dolfinx_solver before dolfinx)
 from mpi4py import MPI
 from dolfinx import fem
 
-from shellwave import meshes, spectra
+from shellwave.geometry import meshes
+from shellwave.solvers import spectra
 from shellwave.verify import load_all
 
 COMM = MPI.COMM_WORLD

@@ -1,4 +1,4 @@
-"""The adaptive step's error estimator (shellwave.timestepping.StepController) on ODEs with
+"""The adaptive step's error estimator (shellwave.solvers.timestepping.StepController) on ODEs with
 known local errors; its use in the coupled driver is tested in test_coupling.py."""
 
 import math
@@ -9,7 +9,7 @@ import pytest
 import shellwave  # noqa: F401
 from mpi4py import MPI
 
-from shellwave.timestepping import StepController
+from shellwave.solvers.timestepping import StepController
 
 pytestmark = pytest.mark.parallel
 

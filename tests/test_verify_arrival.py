@@ -9,7 +9,7 @@ from scipy.interpolate import LinearNDInterpolator
 from scipy.spatial import cKDTree
 
 import shellwave  # noqa: F401  (MPI before PETSc)
-from shellwave import geodesics, meshes
+from shellwave.geometry import geodesics, meshes
 from shellwave.verify import load_all
 from shellwave.verify import arrival as A
 
@@ -26,7 +26,7 @@ def test_case_passes(name, comm):
     assert comm.allgather(r.error) == [r.error] * comm.size      # identical on every rank
     for origin in A.ORIGINS:
         for run in r.details[origin]["runs"]:
-            assert run["ray_check"] < 1e-12         # own ray search agrees with references.polyhedron_geodesic
+            assert run["ray_check"] < 1e-12         # own ray search agrees with polyhedra.polyhedron_geodesic
             assert run["clean"] > 0.1 * run["window"]       # errors are measured on a sizeable region
 
 

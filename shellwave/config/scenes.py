@@ -17,9 +17,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from shellwave import schemes
+from shellwave.config import schemes
 from shellwave.errors import InputError
-from shellwave.meshes import KINDS, smallest_length
+from shellwave.config.geometry import KINDS, smallest_length
 
 
 def _spec(default, *, lo=None, hi=None, choices=None, lo_open=False, doc=""):
@@ -178,7 +178,7 @@ class CouplingSection(Section):
 
 @dataclass
 class GroundSection(Section):
-    """Flat rigid ground under gravity (shellwave.contact): the plane n·x = height, with
+    """Flat rigid ground under gravity (shellwave.physics.contact): the plane n·x = height, with
     ``height = "auto"`` touching the undeformed shell from below. ``stiffness``: the contact
     penalty k_N = stiffness ρg/h (a flat plate sinks by ≈ h/stiffness); ``friction``: the
     Coulomb coefficient; ``slip``: the friction regularisation ε/h."""

@@ -51,10 +51,11 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from shellwave.chemistry import SurfaceChemistry
+from shellwave.solvers.chemistry import SurfaceChemistry
 from shellwave.errors import InputError, SolverError
-from shellwave.shell import Activation, KoiterShell, Material, ShellOptions
-from shellwave.timestepping import StepController, _reason_name
+from shellwave.solvers.shell import Activation, KoiterShell, Material, ShellOptions
+from shellwave.solvers.timestepping import StepController
+from shellwave.solvers.petsc import reason_name
 
 log = logging.getLogger("shellwave")
 
@@ -367,7 +368,7 @@ class CoupledShell:
                 sh.reuse_jacobian, sh.ground_refresh = True, False
                 if newton_ls:
                     ls.setType(plain)
-            reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
+            reason = reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
             log.debug("shell %s at t=%.4g: %d iterations, %s", how, self.t, sh.snes.getIterationNumber(), reason)
             if how == "fresh":
                 self._fresh_backoff = 0 if its >= 0 else max(2 * self._fresh_backoff, 1)
@@ -450,7 +451,7 @@ class CoupledShell:
                     if m >= 4.0**7 or fails >= 8:
                         limit = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
                         why = (f"relaxation gave up after {limit} ("
-                               + _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason()) + ")")
+                               + reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason()) + ")")
                         why += sh.fold_note()  # the last pseudo-state: the mesh may be what fails
                         break
                     m *= 4.0
@@ -494,7 +495,7 @@ class CoupledShell:
         size 0.075 at 0.94 of its initial pulse) the shell is taken the rest of the way by
         overdamped steps, which pass a snap-through that statics cannot (a shell without
         viscosity stops there with the reason)."""
-        from shellwave.shell import continuation
+        from shellwave.solvers.shell import continuation
 
         c0 = self.chem.c.x.array.copy()
         self.shell.reuse_jacobian = False
@@ -582,7 +583,7 @@ class CoupledShell:
             u_n = sh.u.x.array.copy()
             its = sh.viscous_step(raise_on_failure=False)
             if its < 0:
-                reason = _reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
+                reason = reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
                 sh.u.x.array[:] = u_n
                 apply(s)
                 if sh.eta.value > 1e4 * eta0:

@@ -1,7 +1,7 @@
 """Distance to the wave origin on the built-in surfaces (initial data, arrival checks).
 
 sphere: great-circle distance R·angle; sharp cube/prism: exact geodesic distance by
-unfolding (shellwave.references); anything else: the chord |x - p0|, which equals the
+unfolding (shellwave.geometry.polyhedra); anything else: the chord |x - p0|, which equals the
 geodesic distance to second order for a narrow initial pulse.
 """
 
@@ -42,13 +42,13 @@ def _check_on_surface(mesh, p: np.ndarray) -> None:
 
 
 def polyhedron(surface):
-    from shellwave import references
+    from shellwave.geometry import polyhedra
 
     p = surface.params
     if surface.kind == "cube":
-        return references.cube_polyhedron(p["L"])
+        return polyhedra.cube_polyhedron(p["L"])
     if surface.kind == "prism":
-        return references.prism_polyhedron(p["a"], p["length"])
+        return polyhedra.prism_polyhedron(p["a"], p["length"])
     return None
 
 
@@ -80,11 +80,11 @@ def distance_function(surface, p0: np.ndarray, method: str = "auto") -> Callable
             return R * np.arccos(np.clip(cosang, -1.0, 1.0))
         return polar
     if method == "geodesic":
-        from shellwave import references
+        from shellwave.geometry import polyhedra
 
         verts, faces = polyhedron(surface)
 
         def geodesic(x):
-            return references.polyhedron_geodesic(verts, faces, p0, np.asarray(x).T)
+            return polyhedra.polyhedron_geodesic(verts, faces, p0, np.asarray(x).T)
         return geodesic
     return lambda x: np.linalg.norm(np.asarray(x) - p0[:, None], axis=0)

@@ -1,6 +1,6 @@
 """Run a scene with an active shell: build only what it uses, advance, write, checkpoint.
 
-Output folder (besides what shellwave.simulation writes for rigid scenes):
+Output folder (besides what shellwave.run.rigid writes for rigid scenes):
 
     fields.xdmf          c (and v/w, u if asked) at output times; u is the shell's equilibrium
                          for the written c (open in ParaView, "Warp By Vector" with u)
@@ -45,19 +45,19 @@ from dolfinx.fem.petsc import assign as fem_petsc_assign
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from shellwave import scenes as scenes_mod
-from shellwave import shape
-from shellwave.chemistry import gaussian_pulse
-from shellwave.contact import Ground, resting_height
-from shellwave.locomotion import HEADER, Tracker
-from shellwave.coupling import CoupledShell, CouplingOptions
-from shellwave.diagnostics import ArrivalTimes
+from shellwave.config import scenes as scenes_mod
+from shellwave.run import shape
+from shellwave.physics.reaction_diffusion import gaussian_pulse
+from shellwave.physics.contact import Ground, resting_height
+from shellwave.run.locomotion import HEADER, Tracker
+from shellwave.coupling.splitting import CoupledShell, CouplingOptions
+from shellwave.run.diagnostics import ArrivalTimes
 from shellwave.errors import InputError, Interrupted, SolverError
-from shellwave.geodesics import distance_function, origin_point, resolve_method
-from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
-from shellwave.scenes import Scene, step_count
-from shellwave.shell import Material, ShellOptions, pin_points, rigid_pins
-from shellwave.simulation import Phases, _h, build_model, build_surface, end_time, released_solvers
+from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
+from shellwave.run.io import FieldWriter, prepare_output_dir, write_csv, write_json
+from shellwave.config.scenes import Scene, step_count
+from shellwave.solvers.shell import Material, ShellOptions, pin_points, rigid_pins
+from shellwave.run.build import Phases, cell_size, build_model, build_surface, end_time, released_solvers
 
 log = logging.getLogger("shellwave")
 
@@ -111,7 +111,7 @@ def _perturb(cs: CoupledShell, amplitude: float, ell: float) -> None:
 
 
 def active_terms(cs: CoupledShell) -> list[str]:
-    from shellwave.simulation import active_terms as chem_terms
+    from shellwave.run.build import active_terms as chem_terms
     return chem_terms(cs.chem) + [f"shell: {t}" for t in cs.shell.terms] + [
         f"coupling: {cs.opt.mode}, {cs.opt.splitting if cs.opt.mode == 'sensitive' else 'one-way'}"] + (
         [f"chemistry: conservative form ({'c_t' if cs.model.name == 'telegraph' else 'c and w'} carried with the area)"]
@@ -477,7 +477,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
     summary = {
         "scene": scene.as_dict(),
         "mesh": {"kind": surface.kind, "params": surface.params, "cells": surface.mesh.topology.index_map(2).size_global,
-                 "h_max": _h(surface.mesh, comm, max), "h_min": _h(surface.mesh, comm, min)},
+                 "h_max": cell_size(surface.mesh, comm, max), "h_min": cell_size(surface.mesh, comm, min)},
         "chemistry": {"model": model.name, "scheme": cs.chem.scheme, "degree": cs.chem.degree, "dofs": cs.chem.num_dofs,
                       "origin": p0, "distance": method, "jacobian_assemblies": cs.chem.jacobian_assemblies},
         "shell": {"dofs": cs.shell.V.dofmap.index_map.size_global * 3, "terms": cs.shell.terms, **cs.stats,

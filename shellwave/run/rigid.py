@@ -6,94 +6,23 @@ second field's output only if asked for, no displacement/metric terms on a rigid
 
 from __future__ import annotations
 
-import gc
 import logging
-import math
 import time
-from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-from mpi4py import MPI
-from petsc4py import PETSc
 
-from shellwave import meshes
-from shellwave.chemistry import FitzHughNagumo, SurfaceChemistry, Telegraph, gaussian_pulse
-from shellwave.diagnostics import ArrivalTimes
-from shellwave.errors import InputError
-from shellwave.geodesics import distance_function, origin_point, resolve_method
-from shellwave.io import FieldWriter, prepare_output_dir, write_csv, write_json
-from shellwave.scenes import Scene, step_count
+from shellwave.physics.reaction_diffusion import gaussian_pulse
+from shellwave.solvers.chemistry import SurfaceChemistry
+from shellwave.run.diagnostics import ArrivalTimes
+from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
+from shellwave.run.io import FieldWriter, prepare_output_dir, write_csv, write_json
+from shellwave.config.scenes import Scene, step_count
+from shellwave.run.build import Phases, cell_size, active_terms, build_model, build_surface, end_time
 
 log = logging.getLogger("shellwave")
 
 
-@dataclass
-class Phases:
-    """Wall time per phase (seconds, max over ranks in the summary)."""
-    t: dict[str, float] = field(default_factory=dict)
-
-    def add(self, name: str, dt: float) -> None:
-        self.t[name] = self.t.get(name, 0.0) + dt
-
-    def reduced(self, comm) -> dict[str, float]:
-        return {k: comm.allreduce(v, op=MPI.MAX) for k, v in self.t.items()}
-
-
-@contextmanager
-def released_solvers():
-    """For a run function called inside: ``with released_solvers() as hold: return run(...,
-    hold=hold)``, the run passing its mesh to ``hold``. When the run has returned, its solvers'
-    PETSc objects are destroyed: petsc4py defers destroying parallel objects to a collective
-    ``garbage_cleanup`` on their communicator, and until then they keep their factorisations
-    and MPI communicators. MPICH has about 2000 per process; the 2-rank test session aborted
-    with MPI_ERR_OTHER when they ran out. Measured on 2 ranks: a coupled run kept 13, with this
-    cleanup 8 (what holds those was not found; serially 0)."""
-    held = []
-    yield held.append
-    gc.collect()
-    for obj in held:
-        PETSc.garbage_cleanup(obj.comm)
-
-
-def build_surface(scene: Scene, comm=MPI.COMM_WORLD) -> meshes.Surface:
-    m = scene.mesh
-    if m.file:
-        if not Path(m.file).is_file():
-            raise InputError(f"mesh.file: '{m.file}' does not exist")
-        return meshes.read_msh(m.file, comm)
-    try:
-        return meshes.build(m.kind, size=m.size, order=m.order, comm=comm, **m.geometry())
-    except ValueError as e:
-        raise InputError(f"mesh: {e}") from None
-
-
-def build_model(scene: Scene):
-    c = scene.chemistry
-    if c.model == "telegraph":
-        return Telegraph(gamma=c.gamma, alpha=c.alpha)
-    return FitzHughNagumo(gamma=c.gamma, nu=c.nu, kappa=c.kappa, eps=c.eps)
-
-
-def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
-        comm=MPI.COMM_WORLD, base: Path = Path("results"), resume: str | Path | None = None,
-        extend: list[str] | None = None) -> Path:
-    """Run ``scene``; returns the output folder (same on every rank).
-
-    ``resume``: continue the run in that folder from its checkpoint; ``extend``: overrides of
-    its end time (``time.t_end=…`` or ``time.crossings=…``), so a finished run goes on.
-
-    A scene with a [shell] section runs the coupled driver (shellwave.coupled_run); without
-    one the surface is rigid and no shell is built."""
-    if resume is not None or scene.shell is not None:
-        from shellwave.coupled_run import run_coupled
-        return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume, extend=extend)
-    with released_solvers() as hold:
-        return _run_rigid(scene, out, overwrite, comm, base, hold)
-
-
-def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Path:
+def run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Path:
     wall0 = time.perf_counter()
     phases = Phases()
     outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
@@ -158,7 +87,7 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
     summary = {
         "scene": scene.as_dict(),
         "mesh": {"kind": surface.kind, "params": surface.params, "cells": surface.mesh.topology.index_map(2).size_global,
-                 "h_max": _h(surface.mesh, comm, max), "h_min": _h(surface.mesh, comm, min)},
+                 "h_max": cell_size(surface.mesh, comm, max), "h_min": cell_size(surface.mesh, comm, min)},
         "chemistry": {"model": model.name, "scheme": chem.scheme, "degree": chem.degree, "dofs": chem.num_dofs,
                       "origin": p0, "distance": method, "jacobian_assemblies": chem.jacobian_assemblies},
         "active_terms": active_terms(chem),
@@ -176,28 +105,3 @@ def _run_rigid(scene: Scene, out, overwrite: bool, comm, base: Path, hold) -> Pa
     return outdir
 
 
-def end_time(scene: Scene, dist, V) -> float:
-    """time.t_end, or time.crossings × (largest distance from the origin)/γ."""
-    if scene.time.crossings == 0:
-        return scene.time.t_end
-    n = V.dofmap.index_map.size_local
-    X = V.tabulate_dof_coordinates()[:n]
-    dmax = V.mesh.comm.allreduce(float(np.max(dist(X.T))) if n else 0.0, op=MPI.MAX)
-    return scene.time.crossings * dmax / scene.chemistry.gamma
-
-
-def active_terms(chem: SurfaceChemistry) -> list[str]:
-    terms = ["mass", "laplace-beltrami" + (" (deformed metric)" if chem.g.deformed else " (reference surface)")]
-    if chem.model.name == "telegraph":
-        terms.append("damping" if chem.model.alpha > 0 else "undamped")
-    else:
-        terms += ["cubic reaction", "recovery w"]
-    return terms
-
-
-def _h(mesh, comm, op) -> float:
-    tdim = mesh.topology.dim
-    n = mesh.topology.index_map(tdim).size_local
-    h = mesh.h(tdim, np.arange(n, dtype=np.int32))
-    local = float(op(h)) if n else (math.inf if op is min else 0.0)
-    return comm.allreduce(local, op=MPI.MAX if op is max else MPI.MIN)

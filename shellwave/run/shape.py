@@ -163,7 +163,6 @@ def azimuthal_pattern(X: np.ndarray, x: np.ndarray, p0, *, width: float, mmax: i
     reference polar angle θ and at most (its node count)/3 modes, so a sparse ring cannot
     alias a short wave into a long one. Returns per ring θ, nodes, |c_0| … |c_M|
     (least-squares amplitudes) and the dominant m ≥ 1."""
-    from shellwave.verify.arrival import angular_modes
 
     theta, phi, ur = polar_radial_displacement(X, x, p0, centre_ref=centre_ref)
     rings = []
@@ -176,3 +175,12 @@ def azimuthal_pattern(X: np.ndarray, x: np.ndarray, p0, *, width: float, mmax: i
         rings.append({"theta": float(th), "nodes": int(sel.sum()), "modes": c,
                       "dominant": int(np.argmax(c[1:]) + 1)})
     return rings
+
+
+def angular_modes(phi: np.ndarray, values: np.ndarray, mmax: int = 6) -> np.ndarray:
+    """|c_m|, m = 0..mmax, of the least-squares fit values ≈ Σ a_m cos mφ + b_m sin mφ."""
+    cols = [np.ones_like(phi)]
+    for m in range(1, mmax + 1):
+        cols += [np.cos(m * phi), np.sin(m * phi)]
+    coef, *_ = np.linalg.lstsq(np.column_stack(cols), values, rcond=None)
+    return np.concatenate([[abs(coef[0])], np.hypot(coef[1::2], coef[2::2])])

@@ -57,9 +57,9 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from shellwave.errors import InputError, SolverError
-from shellwave.meshes import cell_diameter
-from shellwave.surface import reference_normal
-from shellwave.timestepping import _reason_name, scoped_options, set_from_options, weak_callback
+from shellwave.geometry.meshes import cell_diameter
+from shellwave.physics.surface import reference_normal
+from shellwave.solvers.petsc import reason_name, scoped_options, set_from_options, weak_callback
 
 
 # x86-64-v3 = AVX2 + FMA (Intel since 2013, AMD since 2017): measured on the starfish shell at
@@ -331,7 +331,7 @@ class KoiterShell:
             E += -self.load_factor * m * phi * ds(tag)
             self.terms.append(f"edge moment {tag}")
         if o.ground is not None:
-            from shellwave.contact import GroundForms
+            from shellwave.physics.contact import GroundForms
             self.ground = GroundForms(mesh, o.ground, self.material.h)
             E_g = self.ground.normal_energy(self.u) * self.dx
             self.terms.append("ground contact")
@@ -571,7 +571,7 @@ class KoiterShell:
         if reason < 0 or not np.isfinite(self.x.norm()):
             if raise_on_failure:
                 raise SolverError(f"shell SNES failed after {its} iterations: "
-                                  f"{_reason_name(PETSc.SNES.ConvergedReason, reason)}")
+                                  f"{reason_name(PETSc.SNES.ConvergedReason, reason)}")
             return -1
         self._assign(self.x)
         self.u.x.scatter_forward()

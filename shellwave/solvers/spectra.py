@@ -23,8 +23,8 @@ from petsc4py import PETSc
 from slepc4py import SLEPc
 
 from shellwave.errors import SolverError
-from shellwave.surface import dirichlet_energy_density, mass_density, metric
-from shellwave.timestepping import set_from_options
+from shellwave.physics.surface import dirichlet_energy_density, mass_density, metric
+from shellwave.solvers.petsc import set_from_options
 
 #: Defaults of the eigen solver; ``-lb_eps_*`` / ``-lb_st_*`` options override them.
 PREFIX = "lb_"

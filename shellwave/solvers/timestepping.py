@@ -11,8 +11,6 @@ left untouched, and PETSc keeps the LU factorisation because the matrix state is
 from __future__ import annotations
 
 import math
-import weakref
-from contextlib import contextmanager
 
 import numpy as np
 import ufl
@@ -20,8 +18,9 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
-from shellwave import schemes
-from shellwave.errors import InputError, SolverError
+from shellwave.config import schemes
+from shellwave.errors import SolverError
+from shellwave.solvers.petsc import reason_name, scoped_options, set_from_options, weak_callback
 
 #: Default PETSc options of each named scheme (users override through the options database).
 SCHEMES: dict[str, dict[str, object]] = {
@@ -31,64 +30,6 @@ SCHEMES: dict[str, dict[str, object]] = {
 }
 
 _LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
-
-
-def _reason_name(cls, reason: int) -> str:
-    for name in dir(cls):
-        if not name.startswith("_") and getattr(cls, name) == reason:
-            return name
-    return str(reason)
-
-
-# every option some solver read while scoped_options had put it in the database: the scene's
-# [petsc] keys that never get here are typos (cli warns, as for the command line's)
-USED_OPTIONS: set[str] = set()
-
-
-@contextmanager
-def scoped_options(prefix: str, options: dict[str, object]):
-    """``options`` in the PETSc options database for the duration of the block, except keys
-    already there (the command line wins); removed afterwards, so objects with the same prefix
-    but different options do not see each other's."""
-    opts = PETSc.Options()
-    added = [k for k in options if not opts.hasName(prefix + k)]
-    for key in added:
-        opts[prefix + key] = "" if options[key] is None else options[key]
-    try:
-        yield added
-    finally:
-        for key in added:
-            if opts.used(prefix + key):
-                USED_OPTIONS.add(prefix + key)
-            opts.delValue(prefix + key)
-
-
-def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
-    """``obj.setFromOptions()`` with defaults for the keys the user did not set."""
-    opts = PETSc.Options()
-    with scoped_options(prefix, defaults) as added:
-        try:
-            obj.setFromOptions()
-        except PETSc.Error as e:
-            # e.g. -shell_snes_type bogus: PETSc's last message line names the bad value
-            lines = [ln.split("] ", 1)[-1].strip() for ln in str(e).splitlines() if ln.strip()]
-            given = " ".join(f"-{k}" + (f" {v}" if v else "") for k, v in opts.getAll().items()
-                             if k.startswith(prefix) and k[len(prefix):] not in added)
-            raise InputError(f"PETSc options -{prefix}…: {lines[-1] if lines else e} (given: {given or 'none'})") from None
-
-
-def weak_callback(method):
-    """A PETSc callback that does not keep its object alive. A bound method makes
-    owner → solver → callback → owner a cycle through PETSc's C-side context, which the cycle
-    collector did not free in practice: each coupled run kept its mesh and its ~30 MPI
-    communicators (measured: all meshes of 3 runs alive after ``gc.collect()``), and MPICH has
-    about 2000 per process."""
-    ref = weakref.WeakMethod(method)
-
-    def call(*args, **kwargs):
-        return ref()(*args, **kwargs)
-
-    return call
 
 
 class ImplicitTS:
@@ -217,8 +158,8 @@ class ImplicitTS:
         if reason < 0:
             snes = self.ts.getSNES()
             raise SolverError(
-                f"TS step failed at t={self.t:.6g}: {_reason_name(PETSc.TS.ConvergedReason, reason)}"
-                f" (SNES: {_reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())})"
+                f"TS step failed at t={self.t:.6g}: {reason_name(PETSc.TS.ConvergedReason, reason)}"
+                f" (SNES: {reason_name(PETSc.SNES.ConvergedReason, snes.getConvergedReason())})"
             )
         if not np.isfinite(self.x.norm()):
             raise SolverError(f"TS step produced a non-finite state at t={self.t:.6g}")
@@ -335,7 +276,7 @@ class IMEXBDF2:
             self.ksp.solve(self.b, self.x)
         reason = self.ksp.getConvergedReason()
         if reason < 0:
-            raise SolverError(f"IMEX step failed at t={self.t:.6g}: KSP {_reason_name(PETSc.KSP.ConvergedReason, reason)}")
+            raise SolverError(f"IMEX step failed at t={self.t:.6g}: KSP {reason_name(PETSc.KSP.ConvergedReason, reason)}")
         if not np.isfinite(self.x.norm()):
             raise SolverError(f"IMEX step produced a non-finite state at t={self.t + dt:.6g}: the explicit "
                               f"reaction is unstable at dt={dt:g}; reduce time.dt")

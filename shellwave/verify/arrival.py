@@ -47,7 +47,7 @@ of a sequence is measured on the same region of the surface):
         at order 1 in σ (the case's ``order``: min over origins of the orders of eik and ref);
   *_window (all reached window nodes, merged peaks included), RMS and mean values, sizes of
   the sets, the weakest first peak on clean nodes: in ``details``.
-The case also cross-checks its own ray search against references.polyhedron_geodesic
+The case also cross-checks its own ray search against polyhedra.polyhedron_geodesic
 (``ray_check``, measured 0 to 2e-16; > 1e-9 fails the case).
 
 Discretisation: P1 Lagrange, lumped mass, leapfrog (the cheapest, see the sweep), order-1
@@ -119,9 +119,11 @@ import scipy.interpolate
 import scipy.special
 from mpi4py import MPI
 
-from shellwave import geodesics, meshes, references
-from shellwave.chemistry import SurfaceChemistry, Telegraph, gaussian_pulse
-from shellwave.diagnostics import ArrivalTimes, gather_nodal
+from shellwave.geometry import geodesics, meshes, polyhedra
+from shellwave.run.shape import angular_modes
+from shellwave.solvers.chemistry import SurfaceChemistry
+from shellwave.physics.reaction_diffusion import Telegraph, gaussian_pulse
+from shellwave.run.diagnostics import ArrivalTimes, gather_nodal
 from shellwave.verify import CaseResult, Sample, case, observed_order
 
 GAMMA, ALPHA = 1.0, 0.001
@@ -183,7 +185,7 @@ class _Polyhedron:
 
     def __init__(self, vertices, faces):
         # same oriented faces, edge frames and adjacency as the unfolding reference
-        d = references._polyhedron_data(vertices, faces)
+        d = polyhedra._polyhedron_data(vertices, faces)
         V = d["V"]
         self.V, self.faces, self.n, self.edges, self.nbr = V, d["faces"], d["n"], d["edges"], d["nbr"]
         self.scale = float(np.ptp(V, axis=0).max())
@@ -325,7 +327,7 @@ def ray_arrivals(vertices, faces, source, targets, length_cap: float) -> tuple[n
     ``source`` to each target on a convex polyhedron; inf where none is <= ``length_cap``.
 
     Every ray is a locally shortest surface path, i.e. a geometric-optics arrival of the wave;
-    d1 is the geodesic distance (the case checks it against references.polyhedron_geodesic).
+    d1 is the geodesic distance (the case checks it against polyhedra.polyhedron_geodesic).
     Distinct rays are distinct source images in the plane of the target's (first) face.
     """
     poly = _Polyhedron(vertices, faces)
@@ -386,12 +388,12 @@ def diffraction_delay(vertices, faces, source, targets, d1) -> np.ndarray:
     (in length) behind the first arrival the earliest wave diffracted by a vertex comes."""
     V = np.asarray(vertices, float)
     p0 = np.asarray(source, float)
-    dv = references.polyhedron_geodesic(V, faces, p0, V)
+    dv = polyhedra.polyhedron_geodesic(V, faces, p0, V)
     out = np.full(len(targets), np.inf)
     for v, d0v in zip(V, dv):
         if np.linalg.norm(v - p0) < 1e-9:
             continue
-        out = np.minimum(out, d0v + references.polyhedron_geodesic(V, faces, v, targets) - d1)
+        out = np.minimum(out, d0v + polyhedra.polyhedron_geodesic(V, faces, v, targets) - d1)
     return out
 
 
@@ -489,26 +491,17 @@ def antipode(surface, p0: np.ndarray) -> np.ndarray:
         cand = np.array([_surface_point(poly, math.cos(a) * basis[0] + math.sin(a) * basis[1]) for a in phi])
     else:
         raise ValueError("antipode: origin without symmetry")
-    d = references.polyhedron_geodesic(verts, faces, p0, cand)
+    d = polyhedra.polyhedron_geodesic(verts, faces, p0, cand)
     i = int(np.argmax(d))
     if len(basis) == 2:                     # refine the maximum along the section
         import scipy.optimize
         a0 = phi[i]
-        f = lambda a: -references.polyhedron_geodesic(  # noqa: E731
+        f = lambda a: -polyhedra.polyhedron_geodesic(  # noqa: E731
             verts, faces, p0, _surface_point(poly, math.cos(a) * basis[0] + math.sin(a) * basis[1])[None])[0]
         res = scipy.optimize.minimize_scalar(f, bounds=(a0 - 2 * math.pi / 4000, a0 + 2 * math.pi / 4000),
                                              method="bounded", options={"xatol": 1e-10})
         return _surface_point(poly, math.cos(res.x) * basis[0] + math.sin(res.x) * basis[1])
     return cand[i]
-
-
-def angular_modes(phi: np.ndarray, values: np.ndarray, mmax: int = 6) -> np.ndarray:
-    """|c_m|, m = 0..mmax, of the least-squares fit values ≈ Σ a_m cos mφ + b_m sin mφ."""
-    cols = [np.ones_like(phi)]
-    for m in range(1, mmax + 1):
-        cols += [np.cos(m * phi), np.sin(m * phi)]
-    coef, *_ = np.linalg.lstsq(np.column_stack(cols), values, rcond=None)
-    return np.concatenate([[abs(coef[0])], np.hypot(coef[1::2], coef[2::2])])
 
 
 def refocusing_modes(surface, p0, X, fields: dict, d, *, mmax: int = 6) -> dict:
@@ -517,7 +510,7 @@ def refocusing_modes(surface, p0, X, fields: dict, d, *, mmax: int = 6) -> dict:
     verts, faces = geodesics.polyhedron(surface)
     xs = antipode(surface, p0)
     others = [v for v in np.asarray(verts) if np.linalg.norm(v - xs) > 1e-9]
-    near = float(np.min(references.polyhedron_geodesic(verts, faces, xs, np.array(others))))
+    near = float(np.min(polyhedra.polyhedron_geodesic(verts, faces, xs, np.array(others))))
     rmax = 0.8 * near
     r, phi = geodesic_polar(verts, faces, xs, X, rmax)
     rings = []
@@ -532,14 +525,14 @@ def refocusing_modes(surface, p0, X, fields: dict, d, *, mmax: int = 6) -> dict:
             c = angular_modes(phi[sel], T[sel], mmax)
             ring[name] = {"mean": float(c[0]), "modes": c[1:].tolist(), "dominant": int(np.argmax(c[1:]) + 1)}
         rings.append(ring)
-    return {"antipode": xs.tolist(), "d_antipode": float(references.polyhedron_geodesic(verts, faces, p0, xs[None])[0]),
+    return {"antipode": xs.tolist(), "d_antipode": float(polyhedra.polyhedron_geodesic(verts, faces, p0, xs[None])[0]),
             "cone_angle": _Polyhedron(verts, faces).corner(xs)[1], "rings": rings}
 
 
 def reference_geometry(surface, p0, X, sigma: float) -> dict:
     """Exact distances, second ray and diffraction delay at the nodes X (rank-0 work, broadcast)."""
     verts, faces = geodesics.polyhedron(surface)
-    d = references.polyhedron_geodesic(verts, faces, p0, X)
+    d = polyhedra.polyhedron_geodesic(verts, faces, p0, X)
     d1, d2 = ray_arrivals(verts, faces, p0, X, float(d.max()) + 2 * MARGIN * sigma)
     delay = diffraction_delay(verts, faces, p0, X, d)
     return {"d": d, "second": d2 - d, "delay": delay, "ray_check": float(np.max(np.abs(d1 - d)))}
@@ -605,7 +598,7 @@ def _farthest(surface, p0) -> float:
     """Largest geodesic distance from p0 to a mesh node (collective)."""
     verts, faces = geodesics.polyhedron(surface)
     x = surface.mesh.geometry.x
-    local = float(np.max(references.polyhedron_geodesic(verts, faces, p0, x))) if len(x) else 0.0
+    local = float(np.max(polyhedra.polyhedron_geodesic(verts, faces, p0, x))) if len(x) else 0.0
     return surface.mesh.comm.allreduce(local, op=MPI.MAX)
 
 

@@ -16,7 +16,7 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
 * "shell-cantilever-moment": Sze, Liu & Lo (2004) problem 3.2: L = 12, b = 1, h = 0.1,
   E = 1.2e6, ν = 0, end moment M = λ M_max, M_max = 2πEI/L = 50π/3 (EI = E b h³/12 = 100).
   The moment is the conservative ``edge_moments`` load m = M/b per length about -e_y on the
-  free end (rotation of the deformed normal, measured incrementally; see ``shellwave.shell``).
+  free end (rotation of the deformed normal, measured incrementally; see ``shellwave.solvers.shell``).
   Sze's reference is the inextensible elastica: a circle of radius R = EI/M, tip (u_x, u_z)
   = (R sin(L/R) - L, R(1 - cos(L/R))). This Koiter energy adds a small axial compression
   (its b contains the stretch), (tκ)²/12, and a curvature (tκ)²/4 higher: its exact solution
@@ -82,9 +82,9 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from shellwave import meshes
+from shellwave.geometry import meshes
 from shellwave.errors import SolverError
-from shellwave.shell import KoiterShell, Material, PointLoad, ShellOptions, fix_facets, pin_points
+from shellwave.solvers.shell import KoiterShell, Material, PointLoad, ShellOptions, fix_facets, pin_points
 from shellwave.verify import CaseResult, case, observed_order
 from shellwave.verify.telegraph import mean_cell_diameter
 

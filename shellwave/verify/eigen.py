@@ -32,7 +32,8 @@ import numpy as np
 from mpi4py import MPI
 from dolfinx import fem
 
-from shellwave import meshes, spectra
+from shellwave.geometry import meshes
+from shellwave.solvers import spectra
 from shellwave.verify import CaseResult, Sample, Timer, case, observed_order
 
 LMAX = 4

@@ -14,8 +14,8 @@ import numpy as np
 from dolfinx import fem
 from mpi4py import MPI
 
-from shellwave import meshes
-from shellwave.shell import Activation, KoiterShell, Material, pin_points
+from shellwave.geometry import meshes
+from shellwave.solvers.shell import Activation, KoiterShell, Material, pin_points
 from shellwave.verify import CaseResult, case, observed_order
 
 SPHERE_PINS = [((0, 0, 1), (0, 1, 2)), ((0, 0, -1), (0, 1)), ((1, 0, 0), (1,))]
@@ -24,7 +24,7 @@ SPHERE_PINS = [((0, 0, 1), (0, 1, 2)), ((0, 0, -1), (0, 1)), ((1, 0, 0), (1,))]
 def sphere_shell(h: float, *, thickness: float = 0.05, nu: float = 0.33, comm=MPI.COMM_WORLD,
                  order: int = 2, pins: bool = True, **options):
     """Unit sphere with a uniform chemical field c = 1 (A_C, A_I set by the caller)."""
-    from shellwave.shell import ShellOptions
+    from shellwave.solvers.shell import ShellOptions
 
     surf = meshes.build("sphere", size=h, order=order, comm=comm)
     c = fem.Function(fem.functionspace(surf.mesh, ("Lagrange", 1)), name="c")

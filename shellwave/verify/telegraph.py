@@ -1,7 +1,7 @@
 """Telegraph equation on the sphere against the Legendre-series reference (MODEL.md §4).
 
 An axisymmetric pulse from the north pole expands, crosses the equator and refocuses at
-the antipode at t = πR/γ. The reference (shellwave.references.telegraph_sphere) is exact to
+the antipode at t = πR/γ. The reference (shellwave.verify.references.telegraph_sphere) is exact to
 round-off, so every digit of the error is the solver's. Errors are taken at t = T/4, T/2,
 3T/4 and T (T = πR/γ): nodal max error and L2 error of c_h - I_h c_ref.
 """
@@ -12,13 +12,14 @@ import math
 import time
 
 import numpy as np
-import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from shellwave import meshes, references
-from shellwave.chemistry import SurfaceChemistry, Telegraph, gaussian_pulse
-from shellwave.diagnostics import gather_nodal
+from shellwave.geometry import meshes
+from shellwave.verify import references
+from shellwave.solvers.chemistry import SurfaceChemistry
+from shellwave.physics.reaction_diffusion import Telegraph, gaussian_pulse
+from shellwave.run.diagnostics import gather_nodal
 from shellwave.verify import CaseResult, Sample, case, observed_order
 
 R, GAMMA = 1.0, 1.0

@@ -1,0 +1,138 @@
+"""The built-in surface kinds, their geometric parameters with defaults, and the checks of a
+mesh request (kind, size, order, parameters) — pure Python, so a scene is validated before
+gmsh or DOLFINx load. The geometry conventions are in ``shellwave.geometry.meshes``."""
+
+from __future__ import annotations
+
+import math
+
+KINDS = ("sphere", "ellipsoid", "cube", "prism", "cylinder", "roof", "hemisphere", "strip",
+         "annulus")
+CLOSED_KINDS = ("sphere", "ellipsoid", "cube", "prism")
+
+# Geometric parameters each kind accepts, with their defaults.
+DEFAULTS: dict[str, dict[str, float]] = {
+    "sphere": {"R": 1.0},
+    "ellipsoid": {"a": 1.0, "b": 1.0, "c": 0.7},
+    "cube": {"L": 1.0, "rounding": 0.0},
+    "prism": {"a": 1.0, "length": 1.0, "rounding": 0.0},
+    "cylinder": {"R": 1.0, "length": 10.0},
+    "roof": {"R": 25.0, "length": 50.0, "angle": 40.0},
+    "hemisphere": {"R": 10.0, "hole": 18.0, "quarter": 0},
+    "strip": {"length": 12.0, "b": 1.0},
+    "annulus": {"Ri": 6.0, "Ro": 10.0},
+}
+
+
+def smallest_length(kind: str, geometry: dict[str, float]) -> float:
+    """The surface's smallest length (radius, side, width), ``geometry`` over the kind's defaults:
+    the scale a shell's thickness must be small against."""
+    g = {**DEFAULTS[kind], **geometry}
+    if kind == "ellipsoid":
+        return min(g["a"], g["b"], g["c"])
+    if kind == "prism":
+        return min(g["a"], g["length"])
+    if kind == "strip":
+        return min(g["b"], g["length"])
+    if kind == "annulus":
+        return g["Ro"] - g["Ri"]
+    return g["L"] if kind == "cube" else g["R"]
+
+
+
+# --------------------------------------------------------------------------- arguments
+
+
+def check_params(kind: str, size: float, order: int, geometry: dict) -> dict[str, float]:
+    """Validate on every rank (no collective needed) and return the full parameter set."""
+    if kind not in KINDS:
+        raise ValueError(f"kind={kind!r} is unknown: allowed kinds are {', '.join(KINDS)}")
+    try:
+        ok = math.isfinite(float(size)) and float(size) > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"size={size!r} is invalid: need a finite mesh size > 0")
+    if isinstance(order, bool) or order not in (1, 2):
+        raise ValueError(f"order={order!r} is invalid: allowed geometry orders are 1 and 2")
+    defaults = DEFAULTS[kind]
+    unknown = sorted(set(geometry) - set(defaults))
+    if unknown:
+        raise ValueError(
+            f"{', '.join(unknown)} not a parameter of {kind}: allowed are {', '.join(defaults)}"
+        )
+    try:
+        p = {k: float(geometry.get(k, v)) for k, v in defaults.items()}
+    except (TypeError, ValueError):
+        bad = next(k for k in defaults if not isinstance(geometry.get(k, 0.0), (int, float)))
+        raise ValueError(f"{bad}={geometry[bad]!r} is invalid for {kind}: need a number") from None
+    for k, v in p.items():
+        if k in ("rounding", "quarter"):
+            continue
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{k}={v!r} is invalid for {kind}: need a finite value > 0")
+    if kind == "roof" and not p["angle"] < 180:
+        raise ValueError(f"angle={p['angle']!r} is invalid for roof: "
+                         "need 0 < angle < 180 (degrees)")
+    if kind == "hemisphere":
+        if not p["hole"] < 90:
+            raise ValueError(f"hole={p['hole']!r} is invalid for hemisphere: "
+                             "need 0 < hole < 90 (degrees)")
+        if p["quarter"] not in (0.0, 1.0):
+            raise ValueError(f"quarter={geometry['quarter']!r} is invalid for hemisphere: "
+                             "need 0 (full) or 1 (x >= 0, y >= 0)")
+        p["quarter"] = int(p["quarter"])
+    if kind == "annulus" and not p["Ri"] < p["Ro"]:
+        raise ValueError(f"Ri={p['Ri']!r} is invalid for annulus: need 0 < Ri < Ro = {p['Ro']:g}")
+    if "rounding" in p:
+        r = p["rounding"]
+        if kind == "cube":
+            limit, what = p["L"] / 2, f"L/2 = {p['L'] / 2:g}"
+        else:
+            # Vertical edges (60 deg) eat the triangle from its inradius a/(2 sqrt 3);
+            # the horizontal edges eat length/2 from each end.
+            limit = min(p["a"] / (2 * math.sqrt(3)), p["length"] / 2)
+            what = f"min(a/(2*sqrt(3)), length/2) = {limit:g}"
+        if not (math.isfinite(r) and 0 <= r < limit):
+            raise ValueError(f"rounding={r!r} is invalid for {kind}: need 0 <= rounding < {what}")
+    cells = area(kind, p) / (0.433 * float(size) ** 2)  # equilateral triangles of side size
+    if cells > MAX_TRIANGLES:
+        smin = math.sqrt(area(kind, p) / (0.433 * MAX_TRIANGLES))
+        raise ValueError(f"size={size!r} is too small for this {kind}: about {cells:.2g} triangles "
+                         f"(at most {MAX_TRIANGLES:.0e}); need size >= {smin:.3g}")
+    if cells < MIN_TRIANGLES:
+        smax = math.sqrt(area(kind, p) / (0.433 * MIN_TRIANGLES))
+        raise ValueError(f"size={size!r} is too large for this {kind}: about {cells:.2g} triangles "
+                         f"(at least {MIN_TRIANGLES}); need size <= {smax:.3g}")
+    p["size"] = float(size)
+    p["order"] = int(order)  # int so it can be used as a degree directly
+    return p
+
+
+# a typo'd size (1e-5 for 1e-2) would otherwise make gmsh run out of the machine's memory
+MAX_TRIANGLES = 3e6
+# below this gmsh still meshes (each face or patch with a few triangles), but no field or
+# profile on it means anything, and the meridian bins of the shape output come out empty
+MIN_TRIANGLES = 16
+
+
+def area(kind: str, p: dict[str, float]) -> float:
+    """The surface's area, within a few % (the estimate of its triangle count)."""
+    if kind == "sphere":
+        return 4 * math.pi * p["R"] ** 2
+    if kind == "ellipsoid":  # Knud Thomsen's formula (≤ 1.1 % off)
+        a, b, c, q = p["a"], p["b"], p["c"], 1.6075
+        return 4 * math.pi * (((a * b) ** q + (a * c) ** q + (b * c) ** q) / 3) ** (1 / q)
+    if kind == "cube":
+        return 6 * p["L"] ** 2
+    if kind == "prism":
+        return math.sqrt(3) / 2 * p["a"] ** 2 + 3 * p["a"] * p["length"]
+    if kind == "cylinder":
+        return 2 * math.pi * p["R"] * p["length"]
+    if kind == "roof":
+        return math.radians(p["angle"]) * p["R"] * p["length"]
+    if kind == "hemisphere":
+        return 2 * math.pi * p["R"] ** 2
+    if kind == "strip":
+        return p["length"] * p["b"]
+    return math.pi * (p["Ro"] ** 2 - p["Ri"] ** 2)  # annulus
