@@ -18,7 +18,7 @@ import shellwave  # noqa: F401
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.run.coupled import run_coupled
+from shellwave.driver.coupled import run_coupled
 
 
 def main():

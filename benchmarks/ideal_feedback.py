@@ -37,9 +37,9 @@ from dolfinx import fem
 
 from shellwave.config import scenes
 from shellwave.physics.reaction_diffusion import gaussian_pulse
-from shellwave.run.diagnostics import ArrivalTimes
+from shellwave.driver.diagnostics import ArrivalTimes
 from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
-from shellwave.run.build import build_surface
+from shellwave.driver.build import build_surface
 from shellwave.solvers.timestepping import IMEXBDF2
 from walking_feedback import fit_speed, polar_distance   # benchmarks/: the same fit
 

@@ -22,8 +22,8 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.run.io import read_series
-from shellwave.run.build import build_surface
+from shellwave.driver.io import read_series
+from shellwave.driver.build import build_surface
 from shellwave.physics.surface import metric
 
 

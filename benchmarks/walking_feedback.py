@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shellwave.run.io import linear_triangles, read_series, read_summary
+from shellwave.driver.io import linear_triangles, read_series, read_summary
 
 WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 
@@ -106,7 +106,7 @@ def main():
     if a.runs is None:
         import shellwave  # noqa: F401
         from shellwave.config import scenes
-        from shellwave.run.coupled import run_coupled
+        from shellwave.driver.coupled import run_coupled
 
         runs = []
         for name in ("walking-sphere", "walking-sphere-insensitive"):

@@ -21,7 +21,7 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave.run.coupled import load_checkpoint, run_coupled
+from shellwave.driver.coupled import load_checkpoint, run_coupled
 
 MODES = ("kept", "split")
 

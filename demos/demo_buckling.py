@@ -38,9 +38,9 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.run import shape, rigid as simulation
-from shellwave.run.coupled import run_coupled
-from shellwave.run.io import read_series
+from shellwave.driver import dispatch, shape
+from shellwave.driver.coupled import run_coupled
+from shellwave.driver.io import read_series
 
 # %% [markdown]
 # ## Parameters
@@ -61,7 +61,7 @@ scene = scenes.load("buckling", common + ["output.every=2" if quick else "output
 out = run_coupled(scene, outdir / "buckling", overwrite=True, comm=comm)
 rigid = {k: v for k, v in scene.as_dict().items() if k not in ("shell", "coupling")}
 rigid["output"] = {"every": 1000, "fields": ["c"]}
-rigid_out = simulation.run(scenes.from_dict(rigid), outdir / "rigid", overwrite=True, comm=comm)
+rigid_out = dispatch.run(scenes.from_dict(rigid), outdir / "rigid", overwrite=True, comm=comm)
 
 # %% [markdown]
 # ## Pattern and wave speed (rank 0)

@@ -37,8 +37,8 @@ from mpi4py import MPI
 from shellwave.geometry import geodesics
 from shellwave.geometry import polyhedra
 from shellwave.config import scenes
-from shellwave.run.coupled import run_coupled
-from shellwave.run.io import read_series, write_csv
+from shellwave.driver.coupled import run_coupled
+from shellwave.driver.io import read_series, write_csv
 from shellwave.verify.arrival import refocusing_modes
 
 # %% [markdown]

@@ -34,9 +34,9 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.run.coupled import run_coupled
+from shellwave.driver.coupled import run_coupled
 from shellwave.errors import SolverError
-from shellwave.run.io import read_series, write_csv
+from shellwave.driver.io import read_series, write_csv
 
 # %% [markdown]
 # ## Parameters

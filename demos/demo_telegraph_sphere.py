@@ -36,7 +36,7 @@ from shellwave.geometry import meshes
 from shellwave.verify import references
 from shellwave.solvers.chemistry import SurfaceChemistry
 from shellwave.physics.reaction_diffusion import Telegraph, gaussian_pulse
-from shellwave.run.diagnostics import gather_nodal
+from shellwave.driver.diagnostics import gather_nodal
 
 # %% [markdown]
 # ## Parameters

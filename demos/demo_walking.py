@@ -33,9 +33,9 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.run.coupled import run_coupled
-from shellwave.run.io import write_csv
-from shellwave.run.locomotion import WALKING_TABLE, walking_figure
+from shellwave.driver.coupled import run_coupled
+from shellwave.driver.io import write_csv
+from shellwave.driver.locomotion import WALKING_TABLE, walking_figure
 
 # %% [markdown]
 # ## Parameters

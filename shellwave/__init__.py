@@ -1,4 +1,14 @@
-"""shellwave: chemical waves on active deformable shells (Miller, Stoop & Dunkel, PRL 2018)."""
+"""shellwave: chemical waves on active deformable shells (Miller, Stoop & Dunkel, PRL 2018).
+
+    import shellwave
+    r = shellwave.run("starfish", mesh={"size": 0.3})   # a built-in scene, a TOML file or a Scene
+    r.path, r.summary["steps"], r.last("c")
+
+The package's layers, each importing only those before it: ``config`` (scenes, no DOLFINx) →
+``geometry`` (meshes, geodesics) → ``physics`` (UFL: surface, reaction–diffusion, Koiter shell,
+contact) → ``solvers`` (PETSc) → ``coupling`` (operator splitting) → ``driver`` (building a scene, the time loops, output)
+→ ``analysis`` (figures) → ``verify`` → ``cli``. The model is stated in docs/model.md.
+"""
 
 import os
 
@@ -23,3 +33,23 @@ import dolfinx.jit as _jit  # noqa: E402
 _jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"] = (300, _jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"][1])
 
 __version__ = "0.1.0"
+__all__ = ["run", "load_scene", "Run", "__version__"]
+
+
+def run(scene=None, **kwargs):
+    """Run a scene; see :func:`shellwave.driver.api.run` (imported on first use)."""
+    from shellwave.driver.api import run as _run
+    return _run(scene, **kwargs)
+
+
+def load_scene(name_or_path=None, overrides=None):
+    """A validated scene: a built-in name or a TOML file, with ``section.key=value`` overrides."""
+    from shellwave.config.scenes import load
+    return load(name_or_path, overrides)
+
+
+def __getattr__(name):
+    if name == "Run":
+        from shellwave.driver.api import Run
+        return Run
+    raise AttributeError(f"module 'shellwave' has no attribute {name!r}")

@@ -100,16 +100,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             from shellwave.config import scenes
-            from shellwave.run import rigid as simulation
+            from shellwave.driver import dispatch
             scene = None
             try:
                 if args.resume:
                     if args.scene or args.out:
                         raise InputError("--resume: give only the run folder (the scene is stored in its checkpoint)")
-                    out = simulation.run(None, resume=args.resume, comm=comm, extend=args.overrides or None)
+                    out = dispatch.run(None, resume=args.resume, comm=comm, extend=args.overrides or None)
                 else:
                     scene = scenes.load(args.scene, args.overrides)
-                    out = simulation.run(scene, args.out, overwrite=args.overwrite, comm=comm)
+                    out = dispatch.run(scene, args.out, overwrite=args.overwrite, comm=comm)
             finally:
                 _warn_unused(petsc_opts, comm, scene.petsc if scene is not None else {})
             if comm.rank == 0:
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             return runner.main(args, comm)
     except InputError as e:
         if comm.rank == 0:
-            from shellwave.run import io
+            from shellwave.driver import io
             io.remove_empty_created()
             print(f"shellwave: error: {e}", file=sys.stderr)
         return 2

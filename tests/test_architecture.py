@@ -1,5 +1,5 @@
 """The package's layers import one way only (config → geometry → physics → solvers → coupling →
-run → analysis → verify → cli), and the configuration layer loads without DOLFINx or gmsh."""
+driver → analysis → verify → cli), and the configuration layer loads without DOLFINx or gmsh."""
 
 import ast
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 PKG = Path(__file__).resolve().parents[1] / "shellwave"
-ORDER = ["errors", "config", "geometry", "physics", "solvers", "coupling", "run", "analysis", "verify", "cli"]
+ORDER = ["errors", "config", "geometry", "physics", "solvers", "coupling", "driver", "analysis", "verify", "cli"]
 
 
 def layer(module: str) -> str | None:
@@ -56,8 +56,8 @@ def test_imports_go_one_way():
 
 def test_the_import_check_sees_a_violation(tmp_path):
     bad = tmp_path / "x.py"
-    bad.write_text("def f():\n    from shellwave.run import io\n")
-    assert "shellwave.run" in list(imports(bad))
+    bad.write_text("def f():\n    from shellwave.driver import io\n")
+    assert "shellwave.driver" in list(imports(bad))
 
 
 def test_configuration_loads_without_dolfinx_or_gmsh():

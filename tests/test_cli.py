@@ -191,7 +191,7 @@ def test_second_signal_inside_a_petsc_callback_aborts_in_one_line(monkeypatch, c
     ending in 'petsc4py.PETSc.Error: error code 101'). A real SNES callback raises it here."""
     from petsc4py import PETSc
 
-    from shellwave.run import rigid as simulation
+    from shellwave.driver import dispatch
     from shellwave import cli
 
     def interrupted_run(*args, **kwargs):
@@ -207,7 +207,7 @@ def test_second_signal_inside_a_petsc_callback_aborts_in_one_line(monkeypatch, c
             snes.destroy()
             x.destroy()
 
-    monkeypatch.setattr(simulation, "run", interrupted_run)
+    monkeypatch.setattr(dispatch, "run", interrupted_run)
     assert cli.main(["run", "starfish"]) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["shellwave: aborted (second interrupt); the last checkpoint, if any, is kept"], err

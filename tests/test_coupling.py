@@ -1,4 +1,4 @@
-"""Coupled driver (shellwave.coupling.splitting, shellwave.run.coupled): terms left out, resume =
+"""Coupled driver (shellwave.coupling.splitting, shellwave.driver.coupled): terms left out, resume =
 uninterrupted, step cutting, splitting order. Runs serially and on 2 ranks.
 
 One compiled shell variant is shared (sphere with volume penalty, the starfish forms);
@@ -13,9 +13,9 @@ import pytest
 import shellwave  # noqa: F401
 from mpi4py import MPI
 from shellwave.config import scenes
-from shellwave.run.coupled import build_coupled, run_coupled
+from shellwave.driver.coupled import build_coupled, run_coupled
 from shellwave.errors import InputError, SolverError
-from shellwave.run.build import build_surface
+from shellwave.driver.build import build_surface
 
 pytestmark = pytest.mark.parallel
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from shellwave.run.diagnostics import ArrivalTimes, gather_nodal
+from shellwave.driver.diagnostics import ArrivalTimes, gather_nodal
 
 pytestmark = pytest.mark.parallel
 

@@ -5,7 +5,7 @@ import pytest
 from dolfinx import fem
 
 from shellwave.errors import InputError, SolverError
-from shellwave.run.io import FieldWriter, next_free_dir, prepare_output_dir
+from shellwave.driver.io import FieldWriter, next_free_dir, prepare_output_dir
 
 pytestmark = pytest.mark.parallel
 
@@ -45,7 +45,7 @@ def test_field_writer_interpolates_to_geometry_degree_and_refuses_nan(sphere_p2,
 def test_read_summary_takes_the_last_resumed_part(tmp_path):
     """A resumed run's figures use its last summary (the whole run's pulses and t_final)."""
     import json
-    from shellwave.run.io import read_summary
+    from shellwave.driver.io import read_summary
     (tmp_path / "summary.json").write_text(json.dumps({"t_final": 300.0}))
     assert read_summary(tmp_path)["t_final"] == 300.0
     for step, t in ((933, 1400.0), (300, 850.0)):

@@ -9,7 +9,7 @@ import pytest
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.run.locomotion import HEADER, firings, period, pulse_steps
+from shellwave.driver.locomotion import HEADER, firings, period, pulse_steps
 
 pytestmark = pytest.mark.parallel
 
@@ -30,7 +30,7 @@ TINY = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"]
 
 
 def _run(comm, out):
-    from shellwave.run.coupled import run_coupled
+    from shellwave.driver.coupled import run_coupled
     return run_coupled(scenes.load("walking-sphere", TINY), out, overwrite=True, comm=comm)
 
 
@@ -75,7 +75,7 @@ def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
     """The default chord on the ground ("split": the shell's Jacobian kept, the contact and
     friction part refreshed at every iteration) against the kept LU alone ("kept"): the same
     trajectory within the shell tolerance (benchmark: README, Walking)."""
-    from shellwave.run.coupled import run_coupled
+    from shellwave.driver.coupled import run_coupled
     comm = MPI.COMM_WORLD
     base = tmp_path_factory.mktemp("kept") if comm.rank == 0 else None
     base = Path(comm.bcast(str(base) if base else None))
@@ -105,7 +105,7 @@ def test_prism_settles_under_its_weight(tmp_path_factory):
     without the descent pre-check the start stopped at a limit point at 0.919 of the weight) and
     still ends at rest with the weight carried by the ground."""
     from pathlib import Path
-    from shellwave.run.coupled import run_coupled
+    from shellwave.driver.coupled import run_coupled
     comm = MPI.COMM_WORLD
     base = tmp_path_factory.mktemp("prism") if comm.rank == 0 else None
     out = Path(comm.bcast(str(base) if base else None)) / "prism"
@@ -124,7 +124,7 @@ def test_prism_scene_stands_at_its_defaults(tmp_path_factory):
     on the ground, its elements far from crushed (at Y = 1 an end wall's element folds during the
     first pulse, README "Walking"). Same mesh and terms as the test above: no new compile."""
     from pathlib import Path
-    from shellwave.run.coupled import run_coupled
+    from shellwave.driver.coupled import run_coupled
     comm = MPI.COMM_WORLD
     base = tmp_path_factory.mktemp("prism100") if comm.rank == 0 else None
     out = Path(comm.bcast(str(base) if base else None)) / "prism"

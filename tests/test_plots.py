@@ -6,9 +6,9 @@ import pytest
 
 from shellwave.analysis import plots
 from shellwave.config import scenes
-from shellwave.run.coupled import run_coupled
+from shellwave.driver.coupled import run_coupled
 from shellwave.errors import InputError
-from shellwave.run.driver import run
+from shellwave.driver.dispatch import run
 
 # the coupling tests' tiny starfish (same forms: no extra compile)
 TINY = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3",

@@ -148,7 +148,7 @@ def test_adaptive_needs_a_coupled_ts_scene(scene, overrides, match):
 def test_resume_may_change_the_end_and_the_ground_chord_only():
     """--resume --set: the end time, and the ground chord's strategy (it moves the result only
     within the shell tolerance: benchmarks/walking_solver.py); anything else is refused."""
-    from shellwave.run.coupled import _extended
+    from shellwave.driver.coupled import _extended
     data = scenes.load("walking-sphere").as_dict()
     new = scenes.from_dict(_extended(data, ["time.t_end=900", "coupling.ground_jacobian=kept"]))
     assert new.time.t_end == 900 and new.coupling.ground_jacobian == "kept"

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from shellwave.run import shape
+from shellwave.driver import shape
 
 
 def test_mean_curvature_radius_of_sphere_and_spheroid():

@@ -60,14 +60,14 @@ def overview(run: str | Path, png: str | Path | None = None, *, overwrite: bool 
         raise InputError(f"--output: '{png}' must end in .png")
     if png.exists() and not overwrite:
         raise InputError(f"--output: '{png}' exists; pass --overwrite to replace it")
-    from shellwave.run.io import read_summary
+    from shellwave.driver.io import read_summary
     summary = read_summary(run)  # a resumed run: its last part's (t_final of the whole run)
 
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from shellwave.run.io import read_series
+    from shellwave.driver.io import read_series
 
     panels = []
     if (run / "arrival.h5").is_file():
@@ -148,7 +148,7 @@ def plane_cut(X: np.ndarray, x: np.ndarray, cells: np.ndarray, c: np.ndarray, n:
     """Segments (k, 2, 3) where the plane through ``c`` with normal ``n`` cuts the reference
     surface (nodes X, triangles ``cells`` of 3 or 6 nodes), placed on the deformed nodes ``x``:
     the material curve the plane cuts out of the reference, as it is deformed."""
-    from shellwave.run.io import linear_triangles
+    from shellwave.driver.io import linear_triangles
     tri = linear_triangles(cells)
     d = ((X - c) @ n)[tri]
     side = d >= 0.0

@@ -1,5 +1,13 @@
-"""The reaction–diffusion models on a surface (docs/model.md §1.4): the telegraph equation and
-FitzHugh–Nagumo (with its cubic reaction), and the initial Gaussian pulse."""
+"""The reaction–diffusion models on a surface (docs/model.md §1.4), in mixed first-order form.
+
+Telegraph (damped wave), unknowns (c, v = c_t):
+    c_t = v,            v_t = -α v + γ² Δ c
+FitzHugh–Nagumo, unknowns (c, w):
+    c_t = γ² Δ c + c (1 - c)(c - ν) - w,      w_t = ε (c - κ w)
+
+Δ is the Laplace–Beltrami operator of the surface that the Metric ``g`` describes (deformed or
+reference, shellwave.physics.surface). The parameters enter the forms as fem.Constants, so a
+new value needs no recompile. Also here: the initial Gaussian pulse."""
 
 from __future__ import annotations
 
@@ -7,6 +15,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+import ufl
+from dolfinx import fem
+from petsc4py import PETSc
+
+from shellwave.physics.surface import Metric, dirichlet_energy_density, mass_density
 
 
 @dataclass(frozen=True)
@@ -26,11 +39,34 @@ class FitzHughNagumo:
     name: str = field(default="fhn", init=False)
     fields: tuple[str, str] = field(default=("c", "w"), init=False)
 
-    def reaction(self, c):
-        return c * (1 - c) * (c - self.nu)
+    def reaction(self, c, nu=None):
+        """The cubic kinetics f(c) = c (1 - c)(c - ν) (``nu``: a Constant to use for ν)."""
+        return c * (1 - c) * (c - (self.nu if nu is None else nu))
 
 
 Model = Telegraph | FitzHughNagumo
+
+
+def constants(mesh, model: Model) -> dict[str, fem.Constant]:
+    """The model's parameters as Constants on ``mesh`` (set ``.value`` to change one)."""
+    names = ("gamma", "alpha") if model.name == "telegraph" else ("gamma", "nu", "kappa", "eps")
+    return {k: fem.Constant(mesh, PETSc.ScalarType(getattr(model, k))) for k in names}
+
+
+def weak_form(model: Model, g: Metric, y, ydot, tests, dx, dx_reaction, k: dict):
+    """The semi-discrete residual M ẏ + A(y) = 0 of the mixed system, split as (F, reaction):
+    F holds the mass, diffusion and linear terms, ``reaction`` (FHN only, else None) the
+    cubic kinetics ∫ f(c) p dA, so an IMEX scheme can treat it explicitly; the full residual is
+    F - reaction. ``k``: the Constants of :func:`constants`."""
+    c, s = ufl.split(y)
+    cd, sd = ufl.split(ydot)
+    p, q = tests
+    M = lambda a, b: mass_density(g, a, b) * dx  # noqa: E731
+    K = lambda a, b: dirichlet_energy_density(g, a, b) * dx  # noqa: E731
+    if model.name == "telegraph":
+        return M(cd - s, p) + M(sd + k["alpha"] * s, q) + k["gamma"] ** 2 * K(c, q), None
+    F = M(cd + s, p) + k["gamma"] ** 2 * K(c, p) + M(sd - k["eps"] * (c - k["kappa"] * s), q)
+    return F, mass_density(g, model.reaction(c, k["nu"]), p) * dx_reaction
 
 
 

@@ -1,14 +1,10 @@
-"""Telegraph and FitzHugh–Nagumo equations on a surface, in mixed first-order form.
+"""The chemistry's solver: one reaction–diffusion model (shellwave.physics.reaction_diffusion)
+on one surface, advanced in time by one scheme.
 
-Telegraph (damped wave), unknowns (c, v = c_t):
-    c_t = v,            v_t = -α v + γ² Δ c
-FitzHugh–Nagumo, unknowns (c, w):
-    c_t = γ² Δ c + c (1 - c)(c - ν) - w,      w_t = ε (c - κ w)
-
-Δ is the Laplace–Beltrami operator of the surface x = X + u; with ``displacement=None`` it
-is the reference mesh's own operator and u does not enter any form (nothing about a
-deformation is compiled or assembled). Both unknowns live in one blocked Lagrange space
-(value shape (2,)), so every scheme works on one monolithic system.
+The surface is x = X + u; with ``displacement=None`` the reference mesh's own operator is used
+and u does not enter any form (nothing about a deformation is compiled or assembled). Both
+unknowns live in one blocked Lagrange space (value shape (2,)), so every scheme works on one
+monolithic system.
 
 Schemes: "cn" (Crank–Nicolson, TS theta), "bdf2", "beuler" (L-stable, for stiff runs),
 "imex" (FHN: diffusion and the linear w-coupling implicit, cubic reaction explicit;
@@ -27,7 +23,8 @@ from petsc4py import PETSc
 
 from shellwave.config import schemes
 from shellwave.errors import InputError, SolverError
-from shellwave.physics.reaction_diffusion import FitzHughNagumo, Model, Telegraph, gaussian_pulse  # noqa: F401
+from shellwave.physics import reaction_diffusion
+from shellwave.physics.reaction_diffusion import Model
 from shellwave.physics.surface import dirichlet_energy_density, mass_density, metric
 from shellwave.solvers.timestepping import IMEXBDF2, ImplicitTS, Leapfrog
 
@@ -82,21 +79,15 @@ class SurfaceChemistry:
             self._lf_vecs = (fem_petsc.create_vector(self.V), fem_petsc.create_vector(self.V))
             return lf
         y, ydot = self.state, fem.Function(self.W)
-        c, s = ufl.split(y)
-        cd, sd = ufl.split(ydot)
-        p, q = ufl.TestFunctions(self.W)
-        M = lambda a, b: mass_density(g, a, b) * self.dx  # noqa: E731
-        K = lambda a, b: dirichlet_energy_density(g, a, b) * self.dx  # noqa: E731
-        if m.name == "telegraph":
-            F = M(cd - s, p) + M(sd + m.alpha * s, q) + m.gamma**2 * K(c, q)
-            linear = True
-        else:
-            F = M(cd + s, p) + m.gamma**2 * K(c, p) + M(sd - m.eps * (c - m.kappa * s), q)
-            reaction = mass_density(g, m.reaction(c), p) * self.dx_reaction
+        self.constants = reaction_diffusion.constants(self.mesh, m)
+        F, reaction = reaction_diffusion.weak_form(m, g, y, ydot, ufl.TestFunctions(self.W), self.dx,
+                                                   self.dx_reaction, self.constants)
+        linear = reaction is None
+        if reaction is not None:
             if self.scheme == "imex":
                 return IMEXBDF2(F, reaction, y, ydot, dt=dt, t0=t0, prefix=prefix,
                                 petsc_options=petsc_options)
-            F, linear = F - reaction, False
+            F = F - reaction
         return ImplicitTS(F, y, ydot, linear=linear, dt=dt, t0=t0, scheme=self.scheme,
                           prefix=prefix, petsc_options=petsc_options)
 

@@ -120,10 +120,10 @@ import scipy.special
 from mpi4py import MPI
 
 from shellwave.geometry import geodesics, meshes, polyhedra
-from shellwave.run.shape import angular_modes
+from shellwave.driver.shape import angular_modes
 from shellwave.solvers.chemistry import SurfaceChemistry
 from shellwave.physics.reaction_diffusion import Telegraph, gaussian_pulse
-from shellwave.run.diagnostics import ArrivalTimes, gather_nodal
+from shellwave.driver.diagnostics import ArrivalTimes, gather_nodal
 from shellwave.verify import CaseResult, Sample, case, observed_order
 
 GAMMA, ALPHA = 1.0, 0.001

@@ -51,7 +51,7 @@ from shellwave.geometry import meshes
 from shellwave.verify import references
 from shellwave.physics.reaction_diffusion import FitzHughNagumo
 from shellwave.solvers.chemistry import SurfaceChemistry
-from shellwave.run.diagnostics import ArrivalTimes, gather_nodal
+from shellwave.driver.diagnostics import ArrivalTimes, gather_nodal
 from shellwave.verify import CaseResult, Sample, case, observed_order
 from shellwave.verify.telegraph import mean_cell_diameter
 

@@ -19,7 +19,7 @@ from shellwave.geometry import meshes
 from shellwave.verify import references
 from shellwave.solvers.chemistry import SurfaceChemistry
 from shellwave.physics.reaction_diffusion import Telegraph, gaussian_pulse
-from shellwave.run.diagnostics import gather_nodal
+from shellwave.driver.diagnostics import gather_nodal
 from shellwave.verify import CaseResult, Sample, case, observed_order
 
 R, GAMMA = 1.0, 1.0

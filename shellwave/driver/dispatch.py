@@ -7,8 +7,9 @@ from pathlib import Path
 from mpi4py import MPI
 
 from shellwave.config.scenes import Scene
-from shellwave.run.build import released_solvers
-from shellwave.run.rigid import run_rigid
+from shellwave.driver.build import released_solvers
+from shellwave.driver.coupled import run_coupled
+from shellwave.driver.rigid import run_rigid
 
 
 def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
@@ -19,10 +20,9 @@ def run(scene: Scene, out: str | Path | None = None, *, overwrite: bool = False,
     ``resume``: continue the run in that folder from its checkpoint; ``extend``: overrides of
     its end time (``time.t_end=…`` or ``time.crossings=…``), so a finished run goes on.
 
-    A scene with a [shell] section runs the coupled driver (shellwave.run.coupled); without
+    A scene with a [shell] section runs the coupled driver (shellwave.driver.coupled); without
     one the surface is rigid and no shell is built."""
     if resume is not None or scene.shell is not None:
-        from shellwave.run.coupled import run_coupled
         return run_coupled(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume, extend=extend)
     with released_solvers() as hold:
         return run_rigid(scene, out, overwrite, comm, base, hold)

@@ -13,11 +13,11 @@ from pathlib import Path
 
 from shellwave.physics.reaction_diffusion import gaussian_pulse
 from shellwave.solvers.chemistry import SurfaceChemistry
-from shellwave.run.diagnostics import ArrivalTimes
+from shellwave.driver.diagnostics import ArrivalTimes
 from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
-from shellwave.run.io import FieldWriter, prepare_output_dir, write_csv, write_json
+from shellwave.driver.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.config.scenes import Scene, step_count
-from shellwave.run.build import Phases, cell_size, active_terms, build_model, build_surface, end_time
+from shellwave.driver.build import Phases, cell_size, active_terms, build_model, build_surface, end_time
 
 log = logging.getLogger("shellwave")
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
-from shellwave.run import shape
+from shellwave.driver import shape
 
 HEADER = ["t", "cx", "cy", "cz", "distance", "normal_force_over_weight", "patch_area", "max_penetration",
           "stored_energy", "c_origin"]
@@ -116,7 +116,7 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from shellwave.run.io import read_summary
+    from shellwave.driver.io import read_summary
 
     shapes = list(dict.fromkeys(s for s, _ in runs))
     fig, axes = plt.subplots(3, len(shapes), figsize=(5.5 * len(shapes), 8.5), squeeze=False, sharex="col",

@@ -1,6 +1,6 @@
 """Run a scene with an active shell: build only what it uses, advance, write, checkpoint.
 
-Output folder (besides what shellwave.run.rigid writes for rigid scenes):
+Output folder (besides what shellwave.driver.rigid writes for rigid scenes):
 
     fields.xdmf          c (and v/w, u if asked) at output times; u is the shell's equilibrium
                          for the written c (open in ParaView, "Warp By Vector" with u)
@@ -46,18 +46,18 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from shellwave.config import scenes as scenes_mod
-from shellwave.run import shape
+from shellwave.driver import shape
 from shellwave.physics.reaction_diffusion import gaussian_pulse
 from shellwave.physics.contact import Ground, resting_height
-from shellwave.run.locomotion import HEADER, Tracker
+from shellwave.driver.locomotion import HEADER, Tracker
 from shellwave.coupling.splitting import CoupledShell, CouplingOptions
-from shellwave.run.diagnostics import ArrivalTimes
+from shellwave.driver.diagnostics import ArrivalTimes
 from shellwave.errors import InputError, Interrupted, SolverError
 from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
-from shellwave.run.io import FieldWriter, prepare_output_dir, write_csv, write_json
+from shellwave.driver.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.config.scenes import Scene, step_count
 from shellwave.solvers.shell import Material, ShellOptions, pin_points, rigid_pins
-from shellwave.run.build import Phases, cell_size, build_model, build_surface, end_time, released_solvers
+from shellwave.driver.build import Phases, cell_size, build_model, build_surface, end_time, released_solvers
 
 log = logging.getLogger("shellwave")
 
@@ -111,7 +111,7 @@ def _perturb(cs: CoupledShell, amplitude: float, ell: float) -> None:
 
 
 def active_terms(cs: CoupledShell) -> list[str]:
-    from shellwave.run.build import active_terms as chem_terms
+    from shellwave.driver.build import active_terms as chem_terms
     return chem_terms(cs.chem) + [f"shell: {t}" for t in cs.shell.terms] + [
         f"coupling: {cs.opt.mode}, {cs.opt.splitting if cs.opt.mode == 'sensitive' else 'one-way'}"] + (
         [f"chemistry: conservative form ({'c_t' if cs.model.name == 'telegraph' else 'c and w'} carried with the area)"]

@@ -1,0 +1,1 @@
+"""Running a scene: build its objects, the time loops (rigid and coupled), output, diagnostics, checkpoints."""

@@ -1,1 +1,0 @@
-"""Running a scene: build its objects, the time loop, output, diagnostics, checkpoints."""
