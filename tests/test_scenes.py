@@ -63,7 +63,8 @@ def test_step_count():
 
 
 def test_overrides_are_typed():
-    s = scenes.load("telegraph-sphere", ["time.t_end=0.5", "chemistry.origin=[0, 0, 1]", "chemistry.scheme=leapfrog"])
+    s = scenes.load("telegraph-sphere", ["time.t_end=0.5", "chemistry.origin=[0, 0, 1]", "chemistry.scheme=leapfrog",
+                                               "chemistry.degree=1"])
     assert math.isclose(s.time.t_end, 0.5) and s.chemistry.origin == [0, 0, 1] and s.chemistry.scheme == "leapfrog"
 
 
@@ -157,3 +158,30 @@ def test_resume_may_change_the_end_and_the_ground_chord_only():
         _extended(data, ["coupling.mode=insensitive"])
     with pytest.raises(InputError, match="coupling.ground_jacobian: 'lu' is not one of"):
         scenes.from_dict(_extended(data, ["coupling.ground_jacobian=lu"]))
+
+
+@pytest.mark.parametrize("key, value", [("ground.friction", 11.0), ("ground.stiffness", 1e7), ("chemistry.degree", 3),
+                                        ("time.dt", -1.0)])
+def test_objects_refuse_what_the_scene_refuses(key, value, sphere_p1):
+    """One table of ranges: a value the scene schema refuses is refused, with the same message,
+    by the object a Python user builds directly."""
+    from shellwave.physics.contact import Ground
+    from shellwave.physics.reaction_diffusion import Telegraph
+    from shellwave.solvers.chemistry import SurfaceChemistry
+
+    with pytest.raises(InputError) as scene_err:
+        scenes.check_value(key, value)
+    section, name = key.split(".")
+    with pytest.raises(InputError) as obj_err:
+        if section == "ground":
+            Ground(**{name: value})
+        else:
+            SurfaceChemistry(sphere_p1.mesh, Telegraph(), **({"dt": value} if name == "dt" else {"dt": 0.1, name: value}))
+    assert str(obj_err.value) == str(scene_err.value) and key in str(obj_err.value)
+
+
+def test_scheme_and_model_are_checked_with_the_scene():
+    with pytest.raises(InputError, match="chemistry.scheme: 'imex' is not valid for telegraph"):
+        scenes.load("telegraph-sphere", ["chemistry.scheme=imex"])
+    with pytest.raises(InputError, match="chemistry.degree: leapfrog needs degree 1"):
+        scenes.load("telegraph-sphere", ["chemistry.scheme=leapfrog", "chemistry.degree=2"])

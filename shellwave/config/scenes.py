@@ -128,6 +128,7 @@ class ChemistrySection(Section):
     threshold: float = _spec(0.05, lo=0.0, lo_open=True)
 
     def validate(self) -> None:
+        schemes.check(self.model, self.scheme or schemes.default(self.model), self.degree)
         o = self.origin
         if isinstance(o, str):
             return
@@ -280,6 +281,14 @@ class Scene:
         """The scene's length ℓ (sphere R, cube L, prism edge a; else 1)."""
         m = self.mesh
         return float(m.R or m.L or m.a or 1.0)
+
+
+def check_value(key: str, value):
+    """``value`` checked against the scene schema's entry for ``key`` ("section.name"): the one
+    table of types and ranges, also for objects built from Python rather than from a scene."""
+    section, name = key.split(".", 1)
+    f = next(f for f in fields(SECTIONS[section]) if f.name == name)
+    return _check(section, f, value)
 
 
 SECTIONS = {"mesh": MeshSection, "chemistry": ChemistrySection, "time": TimeSection, "output": OutputSection,

@@ -3,6 +3,8 @@ needs, kept free of PETSc imports so that ``scenes`` can check a scene before an
 
 from __future__ import annotations
 
+from shellwave.errors import InputError
+
 #: schemes valid for each chemistry model
 VALID: dict[str, tuple[str, ...]] = {"telegraph": ("cn", "bdf2", "beuler", "leapfrog"),
                                      "fhn": ("imex", "cn", "bdf2", "beuler")}
@@ -20,3 +22,12 @@ def default(model: str) -> str:
 
 def all_names() -> tuple[str, ...]:
     return tuple(sorted({s for names in VALID.values() for s in names}))
+
+
+def check(model: str, scheme: str, degree: int) -> None:
+    """The scheme's fit to the model and the field degree (the one check, for scenes and solvers)."""
+    if scheme not in VALID[model]:
+        raise InputError(f"chemistry.scheme: '{scheme}' is not valid for {model}; allowed: {', '.join(VALID[model])}")
+    if scheme == "leapfrog" and degree != 1:
+        raise InputError("chemistry.degree: leapfrog needs degree 1 (row-sum lumping of P2 "
+                         "gives vertex weights ≈ 0); use scheme 'cn' for P2")

@@ -37,6 +37,7 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from shellwave.config.scenes import check_value
 from shellwave.errors import InputError
 
 
@@ -54,11 +55,8 @@ class Ground:
         n = np.asarray(self.normal, float)
         if n.shape != (3,) or not np.linalg.norm(n) > 0:
             raise InputError(f"ground.normal: {self.normal!r} must be a non-zero [x, y, z] vector")
-        for key, lo in (("rho", 0.0), ("g", 0.0), ("stiffness", 0.0), ("slip", 0.0)):
-            if not getattr(self, key) > lo:
-                raise InputError(f"ground.{key}: {getattr(self, key)} must be > {lo}")
-        if not self.friction >= 0:
-            raise InputError(f"ground.friction: {self.friction} must be >= 0")
+        for key in ("rho", "g", "stiffness", "friction", "slip"):
+            check_value(f"ground.{key}", getattr(self, key))
 
     @property
     def n(self) -> np.ndarray:
@@ -99,12 +97,6 @@ class GroundForms:
         self.n = fem.Constant(mesh, np.asarray(ground.n, dtype=PETSc.ScalarType))
         self.height, self.k_N, self.delta = c(ground.height), c(ground.k_N(h)), c(ground.delta(h))
         self.friction, self.eps = c(ground.friction), c(ground.eps(h))
-
-    def set(self, ground: Ground) -> None:
-        self.ground = ground
-        self.n.value[:] = ground.n
-        self.height.value, self.k_N.value, self.delta.value = ground.height, ground.k_N(self.h), ground.delta(self.h)
-        self.friction.value, self.eps.value = ground.friction, ground.eps(self.h)
 
     def penetration(self, u):
         """d = z₀ − n·(X + u)."""

@@ -22,6 +22,7 @@ from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
 
 from shellwave.config import schemes
+from shellwave.config.scenes import check_value
 from shellwave.errors import InputError, SolverError
 from shellwave.physics import reaction_diffusion
 from shellwave.physics.reaction_diffusion import Model
@@ -42,16 +43,9 @@ class SurfaceChemistry:
                  displacement: fem.Function | None = None, t0: float = 0.0, prefix: str = "chem_",
                  petsc_options: dict | None = None, quadrature_degree: int | None = None):
         scheme = scheme or schemes.default(model.name)
-        if scheme not in schemes.VALID[model.name]:
-            raise InputError(f"chemistry.scheme: '{scheme}' is not valid for {model.name}; "
-                             f"allowed: {', '.join(schemes.VALID[model.name])}")
-        if degree not in (1, 2):
-            raise InputError(f"chemistry.degree: {degree} not in {{1, 2}}")
-        if not dt > 0:
-            raise InputError(f"time.dt: {dt} must be > 0")
-        if scheme == "leapfrog" and degree != 1:
-            raise InputError("chemistry.degree: leapfrog needs degree 1 (row-sum lumping of P2 "
-                             "gives vertex weights ≈ 0); use scheme 'cn' for P2")
+        check_value("chemistry.degree", degree)
+        check_value("time.dt", dt)
+        schemes.check(model.name, scheme, degree)
         self.mesh, self.model, self.scheme, self.degree = mesh, model, scheme, degree
         self.V = fem.functionspace(mesh, ("Lagrange", degree))
         self.W = fem.functionspace(mesh, ("Lagrange", degree, (2,)))

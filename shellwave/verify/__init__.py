@@ -17,8 +17,6 @@ from typing import Callable
 
 import numpy as np
 
-LEVELS = ("test", "full")
-
 
 @dataclass
 class CaseResult:
