@@ -226,7 +226,7 @@ def test_named_points_on_surface(kind, geometry):
 )
 def test_named_points_on_cad(kind, geometry):
     # Exact check against the OCC geometry itself (serial, no mesh needed).
-    p = meshes._check_params(kind, 0.2, 2, geometry)
+    p = meshes.check_params(kind, 0.2, 2, geometry)
     with meshes._gmsh_model("points") as gmsh:
         meshes._add_geometry(gmsh, kind, p)
         for name, x in meshes._named_points(kind, p).items():
@@ -298,7 +298,7 @@ def test_gmsh_state_left_as_found():
 def test_triangle_estimate_matches_gmsh(sphere_p1):
     # the estimate behind the size limit: within 10 % of what gmsh makes
     n = sphere_p1.mesh.topology.index_map(2).size_global
-    assert abs(meshes._area("sphere", {"R": 1.0}) / (0.433 * 0.15 ** 2) / n - 1) < 0.1, n
+    assert abs(meshes.area("sphere", {"R": 1.0}) / (0.433 * 0.15 ** 2) / n - 1) < 0.1, n
 
 
 @pytest.mark.parametrize(
