@@ -22,11 +22,9 @@ ring r = γt). Hence |T_peak - d/γ| → 0 only linearly in σ, with a known con
 Damping (c = e^{-αt/2} × undamped + O(α²)) moves the peak by about -α σ²/(2γ²), under 5e-5 σ
 for σ <= 0.1: neglected.
 
-Calibration on the sphere: the exact Legendre solution (references.telegraph_sphere, R = 1,
-α = 0, time grid 0.002 with parabolic refinement, θ = 0.2 … 2.5) has (T_peak - Rθ)/σ - τ(Rθ/σ)
-= +0.004 … +0.069 (σ = 0.1) and +0.002 … +0.033 (σ = 0.05), i.e. ≈ +0.2 σ² d/R²: a curvature
-correction that vanishes on flat facets. It confirms τ with independent code (Legendre series
-vs Hankel integral) and the peak picking.
+Calibration on the sphere: the exact Legendre solution (references.telegraph_sphere) peaks
+at τ plus a small curvature correction that vanishes on flat facets (docs/notes-verification.md),
+which confirms τ with independent code (Legendre series vs Hankel integral) and the peak picking.
 
 On the cube and the prism every facet is flat and the vertices are cone points. A radial
 solution about a cone apex obeys the flat radial equation, and an edge unfolds flat, so T_ref
@@ -34,9 +32,9 @@ holds from all three origins. At a node x it holds exactly (up to e^{-M²/2} Gau
 as long as x sees ONE arrival: the second ray (second-shortest straight unfolding,
 :func:`ray_arrivals`) and the earliest wave diffracted by a vertex v (arriving after
 d(p0,v) + d(v,x), :func:`diffraction_delay`) both come at least M σ later (M = MARGIN = 4).
-Where they come sooner, pulses merge and the first maximum is the merged one: measured up to
-~2-3 σ late near the cut locus and 3-7 σ late in the refocusing region around the farthest
-point — a property of the peak-time measure, not a solver error.
+Where they come sooner, pulses merge and the first maximum is the merged one, late by a few σ
+near the cut locus and in the refocusing region around the farthest point — a property of the
+peak-time measure, not a solver error.
 
 Errors (all in time units L/γ; nodes with D_MIN σm <= d <= FAR·max d form the "window", those
 of it with both delays >= MARGIN σm are "clean"; σm = the largest σ of the sequence, so every run
@@ -48,7 +46,7 @@ of a sequence is measured on the same region of the surface):
   *_window (all reached window nodes, merged peaks included), RMS and mean values, sizes of
   the sets, the weakest first peak on clean nodes: in ``details``.
 The case also cross-checks its own ray search against polyhedra.polyhedron_geodesic
-(``ray_check``, measured 0 to 2e-16; > 1e-9 fails the case).
+(``ray_check``: agreement to round-off is expected; > 1e-9 fails the case).
 
 Discretisation: P1 Lagrange, lumped mass, leapfrog (the cheapest, see the sweep), order-1
 geometry (exact on flat facets), dt = h/4; σ and h decrease together with h ∝ σ^1.5, so that the
@@ -56,21 +54,10 @@ O(d (h/σ)²) dispersion error of the arrival shrinks like σ too (with h ∝ σ
 constant). Levels: test σ = 0.1, 0.07 (h = σ/4 at σ = 0.1), full σ = 0.1, 0.07, 0.05 (h = σ/6 at
 σ = 0.1, 0.0059 at σ = 0.05, 2e5 nodes).
 
-Measured (serial; 2 ranks give the same numbers to ~1e-15 relative), max over clean nodes in
-units of σ/γ for face centre / edge midpoint / vertex:
-  cube  full  σ = 0.1, 0.07, 0.05: ref 0.049/0.058/0.059, 0.048/0.057/0.058, 0.048/0.058/0.059
-              (2.4e-3/2.9e-3/2.9e-3 at σ = 0.05); eik 0.297, 0.287, 0.279 (all origins);
-              orders eik 1.09-1.10, ref 1.01-1.04; clean: 21-44 % of the window, d <= 1.05-1.32
-        test  σ = 0.1, 0.07: ref 0.098/0.118/0.118, 0.094/0.113/0.115; eik 0.28, 0.27; orders 1.09-1.13
-  prism full  σ = 0.05: ref 0.043/0.055/0.057 (2.2e-3/2.8e-3/2.9e-3); eik 0.279; orders eik
-              1.09-1.10, ref 1.02-1.07
-        test  σ = 0.07: ref 0.085/0.108/0.111; orders 1.10-1.22
-So the solver's error stays at ~5 % of σ along the sequence (P1-leapfrog dispersion,
+The errors, orders and wall times of both levels are in docs/notes-verification.md: the
+solver's error stays a small fixed fraction of σ along the sequence (P1-leapfrog dispersion,
 d (h/σ)² ∝ σ), the computed front is 0.28 σ ahead of the geodesic front as τ says, and both
-vanish linearly as σ, h -> 0. On the whole window (merged peaks included) the peak time is
-up to 2-7 σ late. First peaks on clean nodes are >= 0.19. Wall time of the stepping
-at σ = 0.05: 4-15 s per origin; whole case: cube full 95-190 s, prism full 50-70 s (shared CPU),
-test 6-17 s.
+vanish linearly as σ, h -> 0.
 
 Refocusing ("full" only, every σ): geodesic polar coordinates (r, φ) about the antipode — the
 farthest point among those fixed by the symmetries of the body that fix p0 (cube: -p0;
@@ -82,29 +69,17 @@ width ±0.1 of that, the arrival is fitted by Σ a_m cos mφ + b_m sin mφ (m <=
 |c_m| = √(a_m² + b_m²) recorded (details[origin]["refocusing"]["sigma=…"]["rings"]) for the
 peak time, the threshold-crossing time and the exact Eikonal d/γ (the σ → 0 limit).
 
-Measured at σ = 0.05 (dominant m of the Eikonal imprint; amplitudes in 1e-3 L/γ on the rings):
-  cube  face centre: m = 4 only (19, 39, 63); edge: m = 2 (46, 84, 95) with m = 4 (1-11);
-        vertex (cone 3π/2): m = 3 and 6 only (5/7, 11/15, 18/25: 3-fold)
-  prism face centre (antipode on the opposite vertical edge): m = 2 (47, 93, 125), m = 4 (9-17);
-        edge midpoint (antipode on the bottom triangle): m = 3 dominant (9, 17, 26; m = 1, 2 ≈ 7-21);
-        vertex (antipode on the side face opposite the vertex): m = 5 dominant (8, 17, 27; m = 2
-        5-18) — the 3-fold and 5-fold imprints of MODEL.md Fig. 2.
-The peak time does NOT reproduce these modes near the antipode: there several rays arrive
-within a few σ and the merged maximum is 1.5-3.3 σ late over whole angular sectors (cube face
-centre, σ = 0.07: 3.3 σ late at r = 0.14), so its modes are off by factors up to 2-3 that do
-not shrink from σ = 0.1 to 0.05 (e.g. cube face m = 4: 35, 88, 113 vs 19, 39, 63). The first
-threshold crossing is not delayed by later rays and its modes approach the Eikonal ones as σ
-decreases (cube face m = 4, r = 0.14, σ = 0.1, 0.07, 0.05: 9.2, 12.5, 15.1 vs 19.2; prism vertex
-m = 5, r = 0.31: 19.5, 22.4, 24.6 vs 27). Issue 4: use the Eikonal or the crossing modes.
+The dominant modes are the 3-fold and 5-fold imprints of MODEL.md Fig. 2 (table in
+docs/notes-verification.md). The peak time does NOT reproduce them near the antipode: there
+several rays arrive within a few σ and the merged maximum is late over whole angular sectors,
+so its modes are off by factors that do not shrink with σ. The first threshold crossing is not
+delayed by later rays and its modes approach the Eikonal ones as σ decreases. Issue 4: use the
+Eikonal or the crossing modes.
 
 Sweep (cube, vertex origin, σ = 0.1 fixed): P1 leapfrog, P1 CN, P2 CN over h with dt = h/4;
-error = ref on clean nodes, wall = time stepping only. Measured ("full"): P1 leapfrog
-2.6e-2 … 2.5e-3 for h = 0.041 … 0.010 (order 1.7; 0.05 … 1.6 s); P2 CN 1.4e-2 … 2.8e-3 for
-h = 0.068 … 0.025 (order 1.7; 1.8 … 33 s); P1 CN 8.8e-3 … 4.3e-3 for h = 0.041 … 0.014 (order
-0.7; 2 … 39 s). Leapfrog and P2 CN are late by an error growing linearly with d (dispersion,
-resp. CN phase lag); P1 CN is EARLY by a nearly d-independent 3.3e-3 (face centre, h = 0.02,
-the same at dt = h/4 and h/8; at dt = h/2 the CN lag cancels part of it) that shrinks only slowly
-with h: a spatial effect of the consistent-mass P1 operator, cause not pinned down. Hence the
+error = ref on clean nodes, wall = time stepping only (results in docs/notes-verification.md).
+P1 leapfrog reaches a given error fastest; P1 CN is early by a nearly d-independent amount that
+shrinks only slowly with h (a spatial effect of the consistent-mass P1 operator). Hence the
 cases use P1 leapfrog.
 """
 
@@ -127,7 +102,7 @@ from shellwave.driver.diagnostics import ArrivalTimes, gather_nodal
 from shellwave.verify import CaseResult, Sample, case, observed_order
 
 GAMMA, ALPHA = 1.0, 0.001
-THRESHOLD = 0.02      # ArrivalTimes threshold (C0 = 1); first peaks on clean nodes are >= 0.19 (measured)
+THRESHOLD = 0.02      # ArrivalTimes threshold (C0 = 1); far below every first peak on clean nodes
 MARGIN = 4.0          # clean nodes: second ray / diffracted wave >= MARGIN*sigma behind the first
 D_MIN = 3.0           # window starts at d = D_MIN σ (the origin's neighbourhood is left out)
 FAR = 0.8             # ... and ends at FAR times the largest distance (refocusing region)
@@ -652,9 +627,8 @@ def _arrival_case(kind: str, level: str) -> CaseResult:
                       expected_order=1.0, wall=time.perf_counter() - t0, details=details)
 
 
-# Finest-level errors (max over the three origins of max |T_h - T_ref| on clean nodes), measured
-# serial and 2 ranks: cube test 8.04e-3, full 2.94e-3; prism test 7.79e-3, full 2.85e-3 (0.11 σ
-# and 0.06 σ). Tolerances about 1.5x those: room for another gmsh mesh, not for a constant 2x.
+# about 1.5x the finest-level errors (docs/notes-verification.md): room for another gmsh mesh,
+# not for a constant 2x
 _TOLERANCE = {"cube": {"test": 1.2e-2, "full": 4.5e-3}, "prism": {"test": 1.2e-2, "full": 4.5e-3}}
 
 
