@@ -3,23 +3,23 @@
 "lb-eigen-sphere": on the unit sphere -Δ has the eigenvalues l(l+1) with multiplicity
 2l+1. The first 25 discrete eigenvalues are λ0 = 0 and l = 1..4; the error of a run is the
 max relative error over those 24 (l = 1..4). Four combinations of field degree P1/P2 and
-geometry order 1/2 are swept over mesh sizes. Expected orders (measured and from theory):
+geometry order 1/2 are swept over mesh sizes. Expected orders (from theory, confirmed by the runs):
 P1 on either geometry 2 (the O(h²) eigenvalue error of P1), P2 on flat facets 2 (the
 geometry error dominates: every l is off by the same relative amount), P2 on P2 geometry 4.
 
 Mesh size: the order is fitted against the MEAN cell diameter (``mesh.h`` averaged over
 cells), not the max. gmsh's sphere has a few distorted cells at the parametric poles whose
-diameter jumps between sizes (max/mean = 2.4, 1.5, 1.7, 1.3, 1.5 at sizes 0.4 … 0.05), so
-pairwise slopes against the max cell diameter swing between 1.2 and 7 for the very same
-errors, while slopes against the mean are 2.0 ± 0.1 and 4.0 ± 0.2 (sizes 0.2 … 0.05). Both are kept in the details.
+diameter jumps between sizes, so pairwise slopes against the max cell diameter swing widely for
+the very same errors while slopes against the mean are steady (docs/notes-verification.md).
+Both are kept in the details.
 
 "lb-eigen-dilated": the deformed-metric operator (``surface.metric`` with a displacement)
 on a sphere with P2 field and P2 geometry. A uniform dilation u = (λ-1) X must give
 l(l+1)/λ²; a rigid rotation u = (Q - I) X must give the undeformed spectrum. Both
 displacements are linear in X and therefore interpolated exactly into vector P2 on P2
 geometry (isoparametric), so the deformed discrete operators equal λ⁻² K, λ² M and K, M
-pointwise at every quadrature point: the discrete identities hold to rounding (measured
-≤ 1.1e-14 relative) and are checked to 1e-12, on top of the comparison with the exact
+pointwise at every quadrature point: the discrete identities hold to rounding and are
+checked to 1e-12, on top of the comparison with the exact
 l(l+1)/λ² (discretisation error).
 """
 
@@ -42,12 +42,9 @@ COMBOS = ((1, 1), (2, 1), (1, 2), (2, 2))  # (field degree, geometry order)
 EXPECTED = {(1, 1): 2.0, (2, 1): 2.0, (1, 2): 2.0, (2, 2): 4.0}
 SIZES = {"test": (0.2, 0.1), "full": (0.2, 0.1, 0.07, 0.05)}
 
-# Final-level (finest size) errors measured with gmsh 4.15, serial and 2 ranks identical:
-#   size 0.1 : P1/geom1 1.365e-2, P2/geom1 2.027e-3, P1/geom2 1.163e-2, P2/geom2 2.346e-5
-#   size 0.05: P1/geom1 3.371e-3, P2/geom1 5.085e-4, P1/geom2 2.866e-3, P2/geom2 1.437e-6
-# Tolerances are those times ~1.5 (room for another gmsh version's mesh, not for a change
-# of order or of a constant by 2). The case tolerance is the worst combination's
-# (P1/geom1); the others are in details["P{k}/geom{g}"]["tolerance"].
+# About 1.5x the finest-level errors (docs/notes-verification.md): room for another gmsh
+# version's mesh, not for a change of order or of a constant by 2. The case tolerance is the
+# worst combination's (P1/geom1); the others are in details["P{k}/geom{g}"]["tolerance"].
 TOLERANCE = {
     "test": {(1, 1): 2.0e-2, (2, 1): 3.0e-3, (1, 2): 1.7e-2, (2, 2): 3.5e-5},
     "full": {(1, 1): 5.0e-3, (2, 1): 7.5e-4, (1, 2): 4.3e-3, (2, 2): 2.2e-6},
@@ -163,10 +160,9 @@ def run(level: str) -> CaseResult:
 DILATION = 1.3
 ROTATION_AXIS, ROTATION_ANGLE = (1.0, 2.0, 3.0), 0.7
 DILATED_SIZE = {"test": 0.2, "full": 0.1}
-# Measured: P2/geom2 error against l(l+1)/λ² 3.557e-4 (size 0.2), 2.346e-5 (size 0.1),
-# the same as the undeformed sphere (the discrete spectrum scales exactly).
+# about 1.5x the undeformed sphere's P2/geom2 error: the discrete spectrum scales exactly
 DILATED_EXACT_TOL = {"test": 5.5e-4, "full": 3.5e-5}
-# Discrete identities: measured ≤ 1.1e-14 relative (serial and 2 ranks); solver tol 1e-12.
+# the discrete identities hold to rounding; the eigen solver's tolerance is 1e-12
 IDENTITY_TOL = 1e-12
 
 

@@ -11,8 +11,8 @@ records when c first rises through 1/2 (ArrivalTimes, linear interpolation in ti
 is the least-squares slope of those times against z over the nodes the front reaches in
 the last two thirds of the run (so the start-up transient of the interpolated profile is
 over) — a local measurement, far from both ends. A second, global estimate from
-d/dt ∫c dA / (area/length) is kept in the details; it is biased by ~1e-5 (P1 h = 0.125)
-by the ends: the exact profile is not zero-flux at z = 0 (deficit e^{-(z0 + vt)/√(2D)}).
+d/dt ∫c dA / (area/length) is kept in the details; it is slightly biased by the ends: the
+exact profile is not zero-flux at z = 0 (deficit e^{-(z0 + vt)/√(2D)}).
 h-convergence of P1 "imex" (SBDF2) at a small dt, dt-convergence at fixed h from
 successive differences of the speed (the spatial error cancels), fully implicit "bdf2"
 (PETSc TS BDF2, Newton every step) at the finest h must agree with the exact speed too:
@@ -22,9 +22,9 @@ the case error is the larger of the two finest-h relative speed errors.
 κ = 1e-4, ε = 0.005) on a long thin cylinder; the pulse is a straight ring started at
 z = 0 by c = 1 on z ≤ 2 (w = 0) — the initial data of ``references.fhn_pulse_speed_1d``,
 which is called with the same cable length and stations (so the reference is for exactly
-this problem; Richardson-extrapolated SBDF2 finite differences: its unextrapolated fine
-run is within 1e-4 relative, the extrapolated value far closer — not independently known,
-so FE errors below ~1e-5 are not meaningful).
+this problem; Richardson-extrapolated SBDF2 finite differences, far closer than its
+unextrapolated fine run but not independently known, so FE errors near its own error
+estimate are not meaningful: docs/notes-verification.md).
 Speed = (z2 - z1)/(t2 - t1) with t_i the front passage at the stations (a tent-weighted
 local linear fit of the nodal crossing times within ±band of z_i, evaluated at z_i); width =
 z2 - z_back(t2), z_back where c falls back through 1/2 at time t2 (the same fit on the
@@ -105,13 +105,7 @@ _NAG_LEVELS = {
     "full": dict(hs=(0.5, 0.25, 0.125), dt=0.0125, dt_h=0.125, dts=(0.1, 0.05, 0.025, 0.0125), p2_hs=(0.5, 0.25),
                  bdf2=(0.125, 0.05)),
 }
-# Measured relative speed errors (gmsh 4.15; 1 and 2 ranks agree to ~1e-15):
-#   P1 imex dt = 0.0125: h = 0.5: 1.655e-3, 0.25: 4.145e-4, 0.125: 1.054e-4 (order 1.96 against
-#   the mean cell diameter); dt = 0.025: 4.047e-4 at h = 0.25 ("test" finest).
-#   SBDF2 time error: successive differences 9.0e-5, 2.2e-5, 5.5e-6 (dt = 0.1 ... 0.0125, order
-#   2.01), i.e. ≈ -3e-6 relative at dt = 0.0125. bdf2 within 3e-7 of imex at the same h.
-#   P2 imex dt = 0.0125: h = 0.5: -9.4e-6, 0.25: -3.5e-6 (the time error: P2 is converged in h).
-# Tolerances ~1.5x the finest-level error.
+# ~1.5x the finest-level relative speed error (docs/notes-verification.md)
 _NAG_TOL = {"test": 6.5e-4, "full": 1.6e-4}
 
 
@@ -252,12 +246,8 @@ _FHN_LEVELS = {
     "full": dict(length=60.0, stations=(20.0, 45.0), hs=(0.2, 0.1, 0.05), dt=0.025, p2_hs=(0.4, 0.2),
                  dt_h=0.2, dts=(0.1, 0.05, 0.025)),
 }
-# Measured relative (speed, width) errors (gmsh 4.15, 1 and 2 ranks identical):
-#   test, dt = 0.05, P1: h = 0.2: (3.48e-3, 3.73e-3), h = 0.1: (7.7e-4, 8.5e-4) (order 2.2);
-#   full, dt = 0.025, P1: h = 0.2: (3.57e-3, 3.57e-3), 0.1: (8.3e-4, 8.3e-4), 0.05: (1.67e-4, 1.67e-4)
-#   (order 2.2); P2: h = 0.4: (1.5e-4, 1.5e-4), h = 0.2: (-4.3e-5, -7.7e-5). P2 h = 0.2 is at the
-#   SBDF2 time error: successive speed differences 3.5e-4, 8.8e-5 (relative, dt = 0.1, 0.05, 0.025;
-#   order 2.0), i.e. ≈ -2.9e-5 at dt = 0.025. Tolerances ~1.5x the best run's max error.
+# ~1.5x the best run's max relative (speed, width) error; full: P2 at h = 0.2 is already at the
+# SBDF2 time error (docs/notes-verification.md)
 _FHN_TOL = {"test": 1.3e-3, "full": 1.2e-4}
 
 
