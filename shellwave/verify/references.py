@@ -90,7 +90,7 @@ def legendre_coefficients(values: Callable[[np.ndarray], np.ndarray], lmax: int,
     coef = np.empty(lmax + 1)
     for l, p in _legendre_sweep(np.cos(theta), lmax):
         coef[l] = np.einsum("i,i->", g, p)   # not BLAS ddot: threaded ddot on short
-                                             # vectors can be 10x slower on a busy machine
+                                             # vectors is slow on a busy machine
     return coef * (2 * np.arange(lmax + 1) + 1) / 2.0
 
 
@@ -178,14 +178,12 @@ def _telegraph_initial_coefficients(R: float, sigma: float, C0: float, gamma: fl
 
     The outgoing velocity gamma s/sigma^2 c is a cone at the pole (s ~ |x|), so its
     coefficients decay only like b_l ~ -(gamma C0 R/sigma^2)/(l(l+1)); the induced
-    sup-norm error of c(t) (largest at the wave front s = gamma t) was measured as
-    (2..80) C0 (R/sigma)^2 lmax^-3 for sigma/R in [0.05, 0.2], t in [0.02, 2] (worst
-    for small t, when the front is still near the pole); lmax is raised until
-    100 C0 (R/sigma)^2 lmax^-3 < vtol C0, e.g. lmax ~ 6300 for sigma/R = 0.2 and
-    ~ 15900 for sigma/R = 0.05 at vtol = 1e-8.  Exception: when the front refocuses
+    sup-norm error of c(t) (largest at the wave front s = gamma t) scales like
+    C0 (R/sigma)^2 lmax^-3 (worst for small t, when the front is still near the pole;
+    prefactors in docs/notes-verification.md), so lmax is raised until
+    100 C0 (R/sigma)^2 lmax^-3 < vtol C0.  Exception: when the front refocuses
     at a pole (gamma t ~ k pi R, k >= 1) the tail terms add up in phase there and the
-    error reaches the bound sum_{l>lmax} |b_l| / w_l ~ C0 (R/sigma)^2 / (2 lmax^2)
-    (measured 2.8e-7 at the antipode for sigma/R = 0.2, t = pi R/gamma, lmax = 6300);
+    error reaches the bound sum_{l>lmax} |b_l| / w_l ~ C0 (R/sigma)^2 / (2 lmax^2);
     pass a larger lmax explicitly if that matters.
     """
     sigma_r = sigma / R
@@ -241,8 +239,8 @@ def telegraph_sphere(theta: np.ndarray, t: float, *, R: float, gamma: float, alp
     truncation at lmax (see :func:`_telegraph_initial_coefficients`: < 1e-13 C0 for
     c(.,0); for outgoing data ~vtol C0, limited by the conical point of c_t(.,0) at
     the pole, except close to refocusing at a pole, t ~ k pi R/gamma, where it rises
-    to ~C0 (R/sigma)^2/(2 lmax^2), e.g. 3e-7).  Cost ~ lmax x len(theta) (6300 modes on
-    4e4 points: ~1 s); coefficients are cached, so repeated calls at many t are cheap.
+    to ~C0 (R/sigma)^2/(2 lmax^2)).  Cost ~ lmax x len(theta); coefficients are cached,
+    so repeated calls at many t are cheap.
     """
     a, b = _telegraph_initial_coefficients(float(R), float(sigma), float(C0), float(gamma),
                                            bool(outgoing), lmax, float(vtol))
@@ -445,10 +443,10 @@ def fhn_pulse_speed_1d(*, gamma: float = 0.2, nu: float = -0.01, kappa: float = 
     overtakes long before it has grown), so the measurement stays clean as long as it
     uses the *first* arrival at each station and finishes before anything from behind
     matters: the region excited first recovers and re-fires after about one uniform
-    period (with the defaults c ~ 0.75 on [0, 10] when the run stops at t ~ 312), and
-    later the whole medium would oscillate.  The defaults put x1 = 20 (front there at
-    t ~ 132, long after the pulse shape has settled: stations (10, 30) or (30, 55)
-    give the same speed to 1e-9) and x2 = 45 (t ~ 312, 15 units from the right end);
+    period, and later the whole medium would oscillate.  The defaults put x1 = 20
+    (front there at t ~ 132, long after the pulse shape has settled: other stations
+    give the same speed, docs/notes-verification.md) and x2 = 45 (t ~ 312, 15 units
+    from the right end);
     the run stops two steps after the front passes x2, and the width is taken on the
     rightmost pulse.  With eps = 0, w stays 0 and the run measures the Nagumo front
     (:func:`nagumo_front_speed` with a = nu; "width" is then the front position).

@@ -112,7 +112,7 @@ def _sphere_case(level: str) -> CaseResult:
         dts.append(dt)
         errs_t.append(max(r["l2"]))
     order_t = observed_order(dts, errs_t)
-    # tolerance: about 1.5x the measured finest-level L2 error (pulse amplitude 1)
+    # tolerance: about 1.5x the finest-level L2 error (pulse amplitude 1; docs/notes-verification.md)
     tol = {"test": 3.5e-3, "full": 6e-4}[level]
     details = {
         "h_sweep": [{"h": r["h"], "dofs": r["dofs"], "dt": r["dt"], "t": r["t"], "l2": r["l2"], "max": r["max"],
