@@ -58,9 +58,8 @@ def set_from_options(obj, prefix: str, defaults: dict[str, object]) -> None:
 def weak_callback(method):
     """A PETSc callback that does not keep its object alive. A bound method makes
     owner → solver → callback → owner a cycle through PETSc's C-side context, which the cycle
-    collector did not free in practice: each coupled run kept its mesh and its ~30 MPI
-    communicators (measured: all meshes of 3 runs alive after ``gc.collect()``), and MPICH has
-    about 2000 per process."""
+    collector did not free in practice: each coupled run kept its mesh and its MPI
+    communicators, of which MPICH has a few thousand per process (docs/notes-solvers.md)."""
     ref = weakref.WeakMethod(method)
 
     def call(*args, **kwargs):

@@ -173,7 +173,8 @@ class IMEXBDF2:
     M (3yⁿ⁺¹ - 4yⁿ + yⁿ⁻¹)/(2dt) + L yⁿ⁺¹ = 2R(yⁿ) - R(yⁿ⁻¹), started by one IMEX Euler
     step. Written here rather than with TS ARKIMEX because ARKIMEX adds the explicit part
     G to the stages as a rate, which requires an identity mass matrix; a consistent FE mass
-    would scale the reaction by M (measured: Nagumo front speed wrong by 94 %).
+    would scale the reaction by M (the Nagumo front then runs at a wrong speed:
+    docs/notes-solvers.md).
     The system matrix is constant for fixed dt and geometry: one factorisation per run.
     F must be linear in (y, ẏ); M = ∂F/∂ẏ and L = ∂F/∂y are derived from it.
     """
