@@ -59,7 +59,7 @@ def weak_callback(method):
     """A PETSc callback that does not keep its object alive. A bound method makes
     owner → solver → callback → owner a cycle through PETSc's C-side context, which the cycle
     collector did not free in practice: each coupled run kept its mesh and its MPI
-    communicators, of which MPICH has a few thousand per process (docs/notes-solvers.md)."""
+    communicators, of which MPICH has only a limited number per process (docs/notes-solvers.md)."""
     ref = weakref.WeakMethod(method)
 
     def call(*args, **kwargs):
