@@ -12,9 +12,8 @@ contact) → ``solvers`` (PETSc) → ``coupling`` (operator splitting) → ``dri
 
 import os
 
-# Under mpiexec the ranks already use the cores: BLAS/OpenMP threads on top oversubscribe them
-# (measured: a 2-rank test of the arrival pattern 88 s with OpenBLAS's default threads, 4.7 s
-# with one). Must precede numpy's import; an explicit user setting wins.
+# one BLAS/OpenMP thread per rank under mpiexec: the ranks already use the cores, more threads
+# oversubscribe them (docs/notes-runs.md). Must precede numpy's import; a user setting wins.
 if max(int(os.environ.get(k, "1") or 1) for k in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "MPI_LOCALNRANKS")) > 1:
     for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
@@ -25,9 +24,9 @@ except ImportError:
     pass
 
 # dolfinx waits only 10 s for a form another process is compiling, then raises TimeoutError:
-# two runs (or parallel test workers) started on a cold cache failed that way (measured: the
-# second of two concurrent `shellwave run starfish`). The shell's forms take up to ~60 s; a
-# compile killed midway leaves its .c file behind, and the next run waits this long for it.
+# two runs (or parallel test workers) on a cold cache failed that way, and the shell's forms
+# take much longer (docs/notes-runs.md). A compile killed midway leaves its .c file behind,
+# and the next run waits this long for it.
 import dolfinx.jit as _jit  # noqa: E402
 
 _jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"] = (300, _jit.DOLFINX_DEFAULT_JIT_OPTIONS["timeout"][1])

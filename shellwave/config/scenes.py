@@ -188,9 +188,8 @@ class GroundSection(Section):
     height: Any = field(default="auto", metadata={"any": True})
     rho: float = _spec(0.01, lo=0.0, lo_open=True)
     g: float = _spec(0.5, lo=0.0, lo_open=True)
-    # above 1e6 the softplus width h/(4 stiffness) is a kink that Newton crawls through (measured,
-    # walking-sphere at mesh.size=9, 256 cells: settled in 57 s at 1e5, 204 s at 1e6; at 1e8 still
-    # settling after 900 s at 77 % of the weight); 1e6 sinks a plate by 1e-6 h
+    # above 1e6 the softplus width h/(4 stiffness) is a kink that Newton crawls through; 1e6
+    # already sinks a plate by only 1e-6 h (docs/notes-runs.md)
     stiffness: float = _spec(1e3, lo=1.0, hi=1e6)
     friction: float = _spec(1.0, lo=0.0, hi=10.0)
     slip: float = _spec(1e-4, lo=1e-8, hi=1.0)
@@ -443,7 +442,7 @@ BUILTIN["starfish"] = _scene(
     "starfish", "Fig. 1b: contraction wave on a starfish oocyte (sphere, A_C = A_I = 0.5, μ_V = 24 Yh/R⁴, "
     "h/R = 0.05), one pole-to-pole crossing (default scene, coarse)", _OOCYTE,
     shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.5, "A_I": 0.5, "mu_V": 24.0, "viscosity": 1e-3},
-    # the mild start needs no continuation (4 steps: the same t = 0 kymograph to 5e-9, 2x the start time)
+    # the mild start needs no continuation: more steps give the same t = 0 state at more cost (docs/notes-runs.md)
     coupling={"start_steps": 1})
 BUILTIN["ascidian"] = _scene(
     "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
@@ -507,11 +506,12 @@ for _mode in ("sensitive", "insensitive"):
         ground={"normal": [0.0, 1.0, 0.0]},
         # Y = 100: the paper does not give Y; at Y = 1 (ρgL³/D ≈ 1100) the first pulse crushes
         # an end wall until an element folds (README "Walking"); viscosity 1e-3 Yh/ℓ² keeps the
-        # absolute η of 0.1 at Y = 1 (0.1 at Y = 100 let the viscous force carry 25 % of the weight)
+        # absolute η of 0.1 at Y = 1 (0.1 at Y = 100 let the viscous force carry part of the
+        # weight: docs/notes-runs.md)
         shell={"Y": 100.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.001,
                "pins": "none"},
-        # the stiffer prism's chord stalls on the shell's own nonlinearity, where Newton takes 2
-        # (benchmarks/walking_solver.py at 2084 cells: 0.64 s per step kept, 0.95 split)
+        # the stiffer prism's chord stalls on the shell's own nonlinearity, where Newton takes 2:
+        # "kept" is the faster strategy (benchmarks/walking_solver.py, docs/notes-runs.md)
         coupling={"mode": _mode, "ground_jacobian": "kept"})
 
 DEFAULT_SCENE = "starfish"

@@ -37,9 +37,9 @@ def released_solvers():
     hold=hold)``, the run passing its mesh to ``hold``. When the run has returned, its solvers'
     PETSc objects are destroyed: petsc4py defers destroying parallel objects to a collective
     ``garbage_cleanup`` on their communicator, and until then they keep their factorisations
-    and MPI communicators. MPICH has about 2000 per process; the 2-rank test session aborted
-    with MPI_ERR_OTHER when they ran out. Measured on 2 ranks: a coupled run kept 13, with this
-    cleanup 8 (what holds those was not found; serially 0)."""
+    and MPI communicators, of which MPICH has a limited number per process: the 2-rank test
+    session ran out (MPI_ERR_OTHER). This cleanup releases some of them (what holds the rest
+    was not found: docs/notes-runs.md)."""
     held = []
     yield held.append
     gc.collect()

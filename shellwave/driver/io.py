@@ -110,8 +110,8 @@ class FieldWriter:
 
 
 def write_json(comm: MPI.Comm, path: Path, data: dict) -> None:
-    """Rank 0 writes; collective, so the file exists on return on every rank (measured: a
-    second rank reading summary.json right after a run found none)."""
+    """Rank 0 writes; collective, so the file exists on return on every rank (another rank
+    reads summary.json right after a run)."""
     if comm.rank == 0:
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")

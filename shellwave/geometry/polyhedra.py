@@ -139,7 +139,7 @@ def polyhedron_geodesic(vertices: np.ndarray, faces: list[list[int]], source: np
     |X - S| (every candidate is the length of a real surface path, so the minimum is
     the geodesic distance).  Points on an edge or at a vertex belong to several
     faces; all are used and the minimum taken.  Exact to round-off; vectorised over
-    the targets of each face (5e4 targets on a cube: ~0.1 s).
+    the targets of each face (so a whole mesh's nodes are cheap: docs/notes-runs.md).
 
     faces: planar convex polygons (vertex indices, any orientation) of a closed
     convex polyhedron; source (3,), targets (m,3) on the surface (1e-9 relative).
