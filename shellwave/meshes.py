@@ -9,7 +9,10 @@ Geometry conventions (other modules compute exact geodesics from them):
              ``[-length/2, length/2]`` (length = 1), triangle vertices at radius
              ``a/sqrt(3)`` and angles 90, 210, 330 degrees; optional ``rounding``.
 * cylinder   open lateral surface, radius ``R`` (1), z in ``[0, length]`` (10), no caps.
-             Edges "bottom" (z = 0), "top" (z = length).
+             Edges "bottom" (z = 0), "top" (z = length). ``octant`` (0) = 1 keeps x >= 0,
+             y >= 0, z <= length/2 (the pinched cylinder's eighth): edges "bottom", "mid"
+             (z = length/2), "sym_x" (x = 0), "sym_y" (y = 0); points "bottom" (R, 0, 0) and
+             "load" (R, 0, length/2).
 
 Open shell-benchmark surfaces (angles in degrees):
 
@@ -80,7 +83,7 @@ _DEFAULTS: dict[str, dict[str, float]] = {
     "ellipsoid": {"a": 1.0, "b": 1.0, "c": 0.7},
     "cube": {"L": 1.0, "rounding": 0.0},
     "prism": {"a": 1.0, "length": 1.0, "rounding": 0.0},
-    "cylinder": {"R": 1.0, "length": 10.0},
+    "cylinder": {"R": 1.0, "length": 10.0, "octant": 0},
     "roof": {"R": 25.0, "length": 50.0, "angle": 40.0},
     "hemisphere": {"R": 10.0, "hole": 18.0, "quarter": 0},
     "strip": {"length": 12.0, "b": 1.0},
@@ -158,7 +161,7 @@ def _check_params(kind: str, size: float, order: int, geometry: dict) -> dict[st
         bad = next(k for k in defaults if not isinstance(geometry.get(k, 0.0), (int, float)))
         raise ValueError(f"{bad}={geometry[bad]!r} is invalid for {kind}: need a number") from None
     for k, v in p.items():
-        if k in ("rounding", "quarter"):
+        if k in ("rounding", "quarter", "octant"):
             continue
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"{k}={v!r} is invalid for {kind}: need a finite value > 0")
@@ -173,6 +176,11 @@ def _check_params(kind: str, size: float, order: int, geometry: dict) -> dict[st
             raise ValueError(f"quarter={geometry['quarter']!r} is invalid for hemisphere: "
                              "need 0 (full) or 1 (x >= 0, y >= 0)")
         p["quarter"] = int(p["quarter"])
+    if kind == "cylinder":
+        if p["octant"] not in (0.0, 1.0):
+            raise ValueError(f"octant={geometry['octant']!r} is invalid for cylinder: "
+                             "need 0 (full) or 1 (x >= 0, y >= 0, z <= length/2)")
+        p["octant"] = int(p["octant"])
     if kind == "annulus" and not p["Ri"] < p["Ro"]:
         raise ValueError(f"Ri={p['Ri']!r} is invalid for annulus: need 0 < Ri < Ro = {p['Ro']:g}")
     if "rounding" in p:
@@ -219,7 +227,7 @@ def _area(kind: str, p: dict[str, float]) -> float:
     if kind == "prism":
         return math.sqrt(3) / 2 * p["a"] ** 2 + 3 * p["a"] * p["length"]
     if kind == "cylinder":
-        return 2 * math.pi * p["R"] * p["length"]
+        return 2 * math.pi * p["R"] * p["length"] / (8 if p["octant"] else 1)
     if kind == "roof":
         return math.radians(p["angle"]) * p["R"] * p["length"]
     if kind == "hemisphere":
@@ -262,7 +270,7 @@ def _named_points(kind: str, p: dict[str, float]) -> dict[str, np.ndarray]:
         }
     elif kind == "cylinder":
         R, ln = p["R"], p["length"]
-        pts = {"bottom": (R, 0, 0), "top": (R, 0, ln)}
+        pts = {"bottom": (R, 0, 0)} | ({"load": (R, 0, ln / 2)} if p["octant"] else {"top": (R, 0, ln)})
     elif kind == "roof":
         R, a = p["R"], math.radians(p["angle"])
         pts = {"midside": (R * math.sin(a), 0, R * math.cos(a)), "crown": (0, 0, R)}
@@ -281,7 +289,7 @@ def _named_points(kind: str, p: dict[str, float]) -> dict[str, np.ndarray]:
 
 def _edge_tags(kind: str, p: dict[str, float]) -> dict[str, int]:
     """Boundary edge groups (gmsh physical curves) of each kind: name -> tag."""
-    names = {"cylinder": ["bottom", "top"], "roof": ["ends", "sides"],
+    names = {"cylinder": ["bottom"] + (["mid", "sym_x", "sym_y"] if p.get("octant") else ["top"]), "roof": ["ends", "sides"],
              "hemisphere": ["hole", "equator"] + (["sym_x", "sym_y"] if p.get("quarter") else []),
              "strip": ["clamped", "free_end", "sides"],
              "annulus": ["slit_fixed", "slit_loaded", "inner", "outer"]}.get(kind, [])
@@ -384,9 +392,9 @@ def _add_geometry(gmsh, kind: str, p: dict[str, float]) -> dict[str, list[int]] 
             occ.synchronize()
             edges = [t for _, t in gmsh.model.getEntities(1)]
             occ.fillet([v], edges, [p["rounding"]])
-    elif kind == "cylinder":  # extrude a circle -> lateral surface only
-        c = occ.addCircle(0, 0, 0, p["R"])
-        occ.extrude([(1, c)], 0, 0, p["length"])
+    elif kind == "cylinder":  # extrude a circle (octant: a quarter arc) -> lateral surface only
+        c = occ.addCircle(0, 0, 0, p["R"], angle2=math.pi / 2 if p["octant"] else 2 * math.pi)
+        occ.extrude([(1, c)], 0, 0, p["length"] / (2 if p["octant"] else 1))
     elif kind == "roof":
         # Four patches (phi <> 0, y <> 0) so that crown and midside are patch corners.
         R, a, h = p["R"], math.radians(p["angle"]), p["length"] / 2
@@ -446,6 +454,8 @@ def _classify_edges(gmsh, kind: str, p: dict[str, float]) -> dict[str, list[int]
         near = {}
         if kind == "cylinder":
             near = {"bottom": x[2], "top": x[2] - p["length"]}
+            if p["octant"]:
+                near = {"bottom": x[2], "mid": x[2] - p["length"] / 2, "sym_x": x[0], "sym_y": x[1]}
         elif kind == "roof":
             near = {"ends": abs(x[1]) - p["length"] / 2,
                     "sides": abs(x[0]) - p["R"] * math.sin(math.radians(p["angle"]))}

@@ -295,19 +295,25 @@ class KoiterShell:
         E += (-Mnn * jump + self.beta * D / (2 * h_E) * jump**2) * self.dS
         self.terms.append("interior-penalty edges")
 
-        # weak rotation conditions on boundary edges (same CIP form, the far side fixed)
+        # weak rotation conditions on boundary edges (same CIP form, the far side fixed); each
+        # θ is measured from its rest value θ̄ (the same expression at u = 0) as in the interior
         for ft, tag in clamped:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
-            n0 = k0.N
-            th = 0.5 * (ufl.dot(n0, k.F * mu) - ufl.dot(k.N, mu))
+            # the far side is the reference cell: θ = ½(n0·Fμ - N·μ), whose rest value
+            # ½(n0·μ - n0·μ) vanishes identically (n0 = k0.N), so θ̄ = 0 on any mesh
+            th = 0.5 * (ufl.dot(k0.N, k.F * mu) - ufl.dot(k.N, mu))
             E += (-ufl.dot(mu, Mmom * mu) * th + self.beta * D / hK * th**2) * ds(tag)
             self.terms.append(f"clamped edge {tag}")
         for ft, tag, normal in symmetry:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
             e = ufl.as_vector(np.asarray(normal, float) / np.linalg.norm(normal))
-            # mirror image as the neighbour: θ = N·Q F μ with Q = I - 2 e e (half the edge)
+            # mirror image as the neighbour: θ = N·Q F μ with Q = I - 2 e e (half the edge).
+            # θ̄ = -2(n0·e)(e·μ) ≠ 0 where the discrete surface meets the plane off 90°
+            # (curved P2 meshes); times the interior hinges' chemical factor fb
             th = -2.0 * ufl.dot(k.N, e) * ufl.dot(e, k.F * mu)
-            E += 0.5 * (-ufl.dot(mu, Mmom * mu) * th + self.beta * D / (2 * hK) * th**2) * ds(tag)
+            th0 = -2.0 * ufl.dot(k0.N, e) * ufl.dot(e, k0.F * mu)
+            jump_s = th - (th0 if fb is None else fb * th0)
+            E += 0.5 * (-ufl.dot(mu, Mmom * mu) * jump_s + self.beta * D / (2 * hK) * jump_s**2) * ds(tag)
             self.terms.append(f"symmetry edge {tag}")
 
         if o.gravity is not None:
