@@ -107,15 +107,6 @@ class Material:
         if not -1.0 < self.nu < 0.5:
             raise InputError(f"shell.nu: {self.nu} out of range; must be in (-1, 0.5)")
 
-    @property
-    def D(self) -> float:
-        return self.Y * self.h**3 / (12 * (1 - self.nu**2))
-
-    @property
-    def C(self) -> float:
-        """Membrane stiffness prefactor Yh/(8(1-ν²)) of the strain a - ā."""
-        return self.Y * self.h / (8 * (1 - self.nu**2))
-
 
 @dataclass
 class Kinematics:
@@ -250,10 +241,6 @@ class KoiterShell:
         self.Y, self.h, self.nu = c(m.Y), c(m.h), c(m.nu)
         self.beta = c(self.opt.beta)
         self.A_C, self.A_I = c(self.act.A_C), c(self.act.A_I)
-
-    def set_material(self, material: Material) -> None:
-        self.material = material
-        self.Y.value, self.h.value, self.nu.value = material.Y, material.h, material.nu
 
     def _energy(self, clamped, symmetry, line_loads, surface_load, edge_moments=()):
         self._constants()
