@@ -7,9 +7,8 @@ Energy per reference area, traces with the rest metric ā:
 
 in the ambient 3x3 frame of the reference mesh: F = P0 + grad u, a = FᵀF, deformed normal
 N = (F t0)×(F t1)/|…| (t_i the columns of the geometry Jacobian), b = -Fᵀ grad N, computed
-as b_ji = N_l ∂_i F_lj (exact: N·F e_j = 0 pointwise). On the 632-cell P2 sphere this gives the
-same energy, residual and Jacobian norm to 13 digits as the grad-N form, compiles in 29 s
-instead of 57 s (-O1; 8.6 s at -O0) and assembles the Jacobian in 0.11 s instead of 0.16 s. The rest
+as b_ji = N_l ∂_i F_lj (exact: N·F e_j = 0 pointwise; the same values as the grad-N form,
+about twice as cheap to compile, docs/notes-shell.md). The rest
 state is chemically activated: ā = exp(-A_C c) ā₀, b̄ = (1 - A_I c) b̄₀ with ā₀, b̄₀ the same
 expressions at u = 0, so the undeformed mesh has exactly zero energy and residual.
 
@@ -20,7 +19,7 @@ continuity is restored on interior edges (C0 interior penalty, as for the biharm
 
 θ is the hinge angle between neighbouring cells (μ the in-surface conormal), θ̄ its rest
 value (times the same chemical factor as b̄), M = ∂W_B/∂b the bending moment. Dropping the
-consistency term leaves an O(1) inconsistency (measured: an error stuck at 5e-5).
+consistency term leaves an O(1) inconsistency (the error stops converging).
 
 Optional terms are built only when asked for: volume penalty μ_V (V - V̄)² (closed
 shells), gravity, a viscous increment η/(2Δt)‖u - uⁿ‖², point/line/surface loads,
@@ -62,15 +61,11 @@ from shellwave.surface import reference_normal
 from shellwave.timestepping import _reason_name, scoped_options, set_from_options, weak_callback
 
 
-# x86-64-v3 = AVX2 + FMA (Intel since 2013, AMD since 2017): measured on the starfish shell at
-# 5182 cells, serial, -O2 -march=x86-64-v3 against -O1: residual 0.064 vs 0.077 s, Jacobian
-# 0.885 vs 0.972 s (-march=native: 0.064, 0.857), cold compile of the scene's forms 42 vs 31 s.
-# Chosen only where this CPU has those instructions; the flags are part of the JIT
-# cache's key, so a cache shared with an older CPU (which compiles -O1) cannot hand it AVX2 code
-# (-march=native could). -O1 elsewhere: it compiles ~40 % faster than -O2 and assembles as fast
-# without the wider instructions (measured: edge-term Jacobian 40 s vs 69 s compile, 0.049 vs
-# 0.045 s assembly). SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its coarse
-# meshes: ~4x faster compiles at ~2x slower assembly) replaces the choice.
+# -O2 -march=x86-64-v3 (AVX2 + FMA) only where this CPU has those instructions: faster assembly;
+# the flags are part of the JIT cache's key, so a cache shared with an older CPU cannot hand it
+# AVX2 code (-march=native could). -O1 elsewhere: compiles faster than -O2, assembles as fast
+# without the wider instructions. SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its
+# coarse meshes) replaces the choice. Timings: docs/notes-shell.md.
 _V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
 
 
@@ -126,8 +121,8 @@ def kinematics(mesh, u=None) -> Kinematics:
     n = ufl.cross(g0, g1)
     N = n / ufl.sqrt(ufl.dot(n, n))
     # b = -Fᵀ grad N = N·grad F (the gradient of N·F = 0): the same value without
-    # differentiating N = n/|n|, which halves the Jacobian's compile time and makes its
-    # assembly 1.5x faster (measured in the module docstring).
+    # differentiating N = n/|n|, which halves the Jacobian's compile time and speeds up its
+    # assembly (docs/notes-shell.md).
     i, j, l = ufl.indices(3)
     b = ufl.as_tensor(N[l] * ufl.grad(F)[l, j, i], (j, i))
     return Kinematics(F=F, a=F.T * F, b=b, N=N)
@@ -619,8 +614,8 @@ class KoiterShell:
         """The smallest signed ratio of deformed to reference area element, (F t0 × F t1)·n₀/|n₀|²
         with n₀ = t0 × t1, over the mesh (at the points of a DG space of degree 2p), and where it is
         (reference coordinates). Below 0 the deformed surface folds back inside an element: its
-        normal flips, the hinge angle meets the atan2 cut at π and the energy jumps (measured on the
-        walking prism at mesh size 10: a fold in the end face, after which no Newton step converged)."""
+        normal flips, the hinge angle meets the atan2 cut at π and the energy jumps, and Newton stops
+        converging (docs/notes-shell.md)."""
         if not hasattr(self, "_ratio"):
             J = ufl.Jacobian(self.mesh)
             k = kinematics(self.mesh, self.u)

@@ -11,8 +11,7 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
   Tests the clamped edge (u = 0 by Dirichlet, rotation by the weak ``clamped`` term).
   L = 1, b = 0.1, t = 0.05, ν = 0.3; κ̄L = π/2 ("test"), 2π ("full"). The exact answer does
   not depend on t, the error constant does (membrane locking of P2 in this bending-dominated
-  state): at h = 0.05, κ̄L = 2π the relative error is 6 %, 0.8 %, 0.33 %, 0.12 % for
-  t = 0.01, 0.03, 0.05, 0.1 (measured).
+  state: thinner strips have larger errors, docs/notes-shell.md).
 * "shell-cantilever-moment": Sze, Liu & Lo (2004) problem 3.2: L = 12, b = 1, h = 0.1,
   E = 1.2e6, ν = 0, end moment M = λ M_max, M_max = 2πEI/L = 50π/3 (EI = E b h³/12 = 100).
   The moment is the conservative ``edge_moments`` load m = M/b per length about -e_y on the
@@ -45,8 +44,8 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
 * "shell-slit-annulus": Sze 3.3: Ri = 6, Ro = 10, t = 0.03, E = 2.1e7, ν = 0, slit_fixed
   clamped (u = 0 + weak rotation term), line force q = 0.8 per length in +z on slit_loaded at
   the full load, path-followed. References at the full load: w = 13.891 (tip_inner, point A)
-  and 17.528 (tip_outer, B). Too slow for "test" (a 542-triangle mesh needs ~10 load steps
-  and ~150 Newton iterations, 35 s at -O1): "test" follows the coarse mesh to P/P_max = 0.05
+  and 17.528 (tip_outer, B). Too slow for "test" (the full path needs ~10 load steps even
+  on the coarse mesh, docs/notes-shell.md): "test" follows the coarse mesh to P/P_max = 0.05
   and compares with our own finer-mesh (size 0.5) values at that load, stored below (the
   "full" run recomputes them) — a regression check of the path start, not an external
   reference; "full" is the comparison with Sze at the full load.
@@ -56,7 +55,7 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
   it; the roll is insensitive (see ``_cip_case``).
 
 Solver conventions. Nonlinear solves use full Newton steps (line search "basic"): the
-default "bt" line search on ‖F‖ crawls (49 iterations per step measured on the strip)
+default "bt" line search on ‖F‖ crawls (docs/notes-shell.md)
 because a good Newton step of a thin shell first raises the membrane residual; for the same
 reason PETSc's divergence test (‖F‖ > 1e4 ‖F₀‖) is switched off. Convergence: ‖F‖ < atol
 (scaled with the load) or ‖δu‖ < 1e-10 ‖u‖. Load paths: ``_load_path`` (step doubling after
@@ -135,9 +134,8 @@ def _load_path(sh: KoiterShell, apply, targets, *, ds0: float, ds_max: float = 1
                max_cuts: int = 8, at_target=None, predictor: bool = False) -> dict:
     """Follow the parameter s from 0 through ``targets`` (each hit exactly; ``apply(s)`` sets
     the problem at s). Each Newton solve starts from the last converged state (``predictor``:
-    from the secant extrapolation u_k + (Δs/Δs_prev)(u_k - u_{k-1}) instead — measured worse
-    for the moment-loaded cantilever, 132 + 25 failed vs 96 iterations, no better for the slit
-    annulus, 297 vs 300, but much better for the strip roll: 92 vs 215 + 50 failed). The step doubles
+    from the secant extrapolation u_k + (Δs/Δs_prev)(u_k - u_{k-1}) instead: it pays off for
+    the strip roll only, docs/notes-shell.md). The step doubles
     (≤ ds_max) after a solve with ≤ grow_its Newton iterations and halves on a failure
     (restart from the last converged state, at most max_cuts cuts in a row).
     ``at_target(s)`` is called at every target. Returns step/iteration counts."""
@@ -227,8 +225,8 @@ def _roll(size: float, kL: float, *, beta: float = 20.0) -> dict:
 
     def apply(s):
         kappa.value = s * k_end
-    # the secant predictor helps here (the rolled states are a smooth family in κ̄; without
-    # it a step of π/8 at κ̄L = 1.75π already takes 29 iterations, measured)
+    # the secant predictor helps here: the rolled states are a smooth family in κ̄
+    # (without it the late steps need many Newton iterations, docs/notes-shell.md)
     stats = _load_path(sh, apply, [1.0], ds0=min(1.0, (math.pi / 4) / kL), ds_max=min(1.0, (math.pi / 2) / kL),
                        predictor=True)
     out = roll_error(sh, 1.0 / k_end)
@@ -535,13 +533,11 @@ def _cip_case(level: str) -> CaseResult:
     Error: the larger relative spread (max - min over β) of the Scordelis–Lo deflection
     (relative to 0.3006) and of the strip-roll radius error (relative to R); tolerance well
     below the Scordelis–Lo 1 % (0.5 % at "full"). "test": the roof only (mesh 1.75); "full":
-    the roof at 0.6 and the roll (κ̄L = π, size 0.025). Measured roof spreads over β ∈ [10, 80] on
-    the mesh sizes 2.5 / 1.75 / 1.25 / 1.0 / 0.8 / 0.6: 2.4 / 0.25 / 0.67 / 0.43 / 0.02 / 0.16 %
-    (irregular with the unstructured meshes, shrinking overall); the penalty stiffens,
-    nearly linearly in β. So β is not negligible against the discretisation error (ratio
-    spread / |w(β=20) - 0.3006| in the details: 0.2–1.2 for β ∈ [10, 40], up to 2.7 with
-    80) — it is part of it, and vanishes with it. The roll (a zero-energy state, hinges
-    nearly straight) is insensitive: spread ~3 % of its error.
+    the roof at 0.6 and the roll (κ̄L = π, size 0.025). The roof spread shrinks with the mesh
+    (irregularly: unstructured meshes); the penalty stiffens, nearly linearly in β, so β is
+    part of the discretisation error (ratio spread / |w(β=20) - 0.3006| in the details) and
+    vanishes with it. The roll (a zero-energy state, hinges nearly straight) is insensitive.
+    Numbers: docs/notes-shell.md.
     """
     t0 = time.perf_counter()
     lv = _CIP_LEVELS[level]
