@@ -289,7 +289,8 @@ def _named_points(kind: str, p: dict[str, float]) -> dict[str, np.ndarray]:
 
 def _edge_tags(kind: str, p: dict[str, float]) -> dict[str, int]:
     """Boundary edge groups (gmsh physical curves) of each kind: name -> tag."""
-    names = {"cylinder": ["bottom"] + (["mid", "sym_x", "sym_y"] if p.get("octant") else ["top"]), "roof": ["ends", "sides"],
+    names = {"cylinder": ["bottom"] + (["mid", "sym_x", "sym_y"] if p.get("octant") else ["top"]),
+             "roof": ["ends", "sides"],
              "hemisphere": ["hole", "equator"] + (["sym_x", "sym_y"] if p.get("quarter") else []),
              "strip": ["clamped", "free_end", "sides"],
              "annulus": ["slit_fixed", "slit_loaded", "inner", "outer"]}.get(kind, [])

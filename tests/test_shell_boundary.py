@@ -16,7 +16,6 @@ only (nothing here depends on the distribution); four compiled variants.
 
 import math
 
-import numpy as np
 import pytest
 from dolfinx import fem
 
