@@ -1,6 +1,6 @@
 """Koiter shell benchmarks (shellwave.verify.benchmarks): "test" level in make test, "full" slow.
 
-First run of this file compiles four form variants (strip, roof, quarter hemisphere,
+First run of this file compiles five form variants (strip, roof, quarter hemisphere, cylinder octant,
 annulus; 2-4 min each cold on 2 cores); later runs load them from the FFCx cache.
 """
 
@@ -16,7 +16,7 @@ from shellwave.verify import benchmarks
 pytestmark = pytest.mark.parallel
 
 CASES = ["shell-strip-roll", "shell-cantilever-moment", "shell-scordelis-lo", "shell-pinched-hemisphere",
-         "shell-slit-annulus", "shell-cip-penalty"]
+         "shell-pinched-cylinder", "shell-slit-annulus", "shell-cip-penalty"]
 
 
 @pytest.mark.parametrize("name", CASES)

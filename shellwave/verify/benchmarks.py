@@ -41,6 +41,14 @@ Cases (all collective; point values are allreduced, so every rank returns the sa
   (MacNeal–Harder, linear: ksponly as above). At "full" the full hemisphere (no symmetry
   terms, statically determinate pins u_y = u_z = 0 at (±R,0,0), u_x = u_z = 0 at (0,R,0))
   cross-checks the symmetry terms.
+* "shell-pinched-cylinder": MacNeal–Harder / Belytschko et al. (1985): R = 300, L = 600,
+  t = 3, E = 3e6, ν = 0.3, rigid diaphragm ends (u_radial = u_circumferential = 0, axial free),
+  two opposite radial unit loads P = 1 at mid-length. Reference: radial deflection under the
+  load 1.8248e-5 (linear: ksponly). Octant model (``pinched_cylinder``) with three symmetry
+  edges. The deflection converges from below (the P2 shell is too stiff on coarse meshes: point
+  load, membrane locking), observed rate ~1.5. "full" (sizes 20 … 6): within 2 % at the finest.
+  "test" (sizes 40, 30, 20) is a convergence check, not the 2 %: monotone from below, an
+  observed order ≥ 0.7 and ≤ 8 % at size 20 (6.5 % measured, docs/notes-shell.md).
 * "shell-slit-annulus": Sze 3.3: Ri = 6, Ro = 10, t = 0.03, E = 2.1e7, ν = 0, slit_fixed
   clamped (u = 0 + weak rotation term), line force q = 0.8 per length in +z on slit_loaded at
   the full load, path-followed. References at the full load: w = 13.891 (tip_inner, point A)
@@ -63,11 +71,12 @@ easy steps, halving on failure; a secant predictor for the roll only); the count
 steps and Newton iterations (failed attempts separately) are in the details. Linear
 benchmarks (Scordelis–Lo, hemisphere) use one Newton step from u = 0 ("ksponly").
 
-Compile cost: each distinct form costs a 1–3 min JIT, so the cases share four variants:
+Compile cost: each distinct form costs a 1–3 min JIT, so the cases share five variants:
 strip (rest curvature + clamped + edge moment: roll, cantilever and the CIP strip part),
 roof (surface load: Scordelis–Lo, CIP, rank check), quarter hemisphere (two symmetry edges),
-annulus (clamped + line load). "full" adds the base variant (full hemisphere). Material,
-loads, κ̄, moments and β are Constants, so levels and cases reuse the compiled code.
+cylinder octant (three symmetry edges), annulus (clamped + line load). "full" adds the base
+variant (full hemisphere). Material, loads, κ̄, moments and β are Constants, so levels and
+cases reuse the compiled code.
 """
 
 from __future__ import annotations
@@ -465,6 +474,60 @@ def _hemisphere_case(level: str) -> CaseResult:
                       wall=time.perf_counter() - t0, details=det)
 
 
+# --------------------------------------------------------------------------- pinched cylinder
+
+PCYL = dict(R=300.0, length=600.0)
+PCYL_MAT = Material(Y=3e6, h=3.0, nu=0.3)
+PCYL_P = 1.0
+PCYL_REF = 1.8248e-5
+
+
+def pinched_cylinder(size: float, *, comm=MPI.COMM_WORLD) -> dict:
+    """Octant x, y >= 0, 0 <= z <= L/2 of the pinched cylinder (linear: ksponly).
+
+    Diaphragm at z = 0: u_x = u_y = 0 (radial and circumferential), u_z free, rotation free.
+    Symmetry planes x = 0, y = 0, z = L/2: the normal displacement component by Dirichlet and
+    the weak mirror rotation term; they also remove every rigid mode. The load point
+    (R, 0, L/2) lies on two symmetry planes, so the octant carries P/4, radially inward."""
+    surf = meshes.build("cylinder", size=size, octant=1, comm=comm, **PCYL)
+    mesh, ft, E, P = surf.mesh, surf.facet_tags, surf.edges, surf.points
+    t0 = time.perf_counter()
+    sh = KoiterShell(
+        mesh, PCYL_MAT, options=ShellOptions(prefix="pcyl_", petsc_options=LINEAR),
+        bcs=lambda V: (fix_facets(V, ft, E["bottom"], (0, 1)) + fix_facets(V, ft, E["sym_x"], (0,))
+                       + fix_facets(V, ft, E["sym_y"], (1,)) + fix_facets(V, ft, E["mid"], (2,))),
+        symmetry=[(ft, E["sym_x"], (1.0, 0.0, 0.0)), (ft, E["sym_y"], (0.0, 1.0, 0.0)),
+                  (ft, E["mid"], (0.0, 0.0, 1.0))],
+        point_loads=[PointLoad(P["load"], np.array([-PCYL_P / 4, 0.0, 0.0]))])
+    setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sh.solve()
+    w = -_point_u(sh, _point_dofs(sh.V, P["load"]))[0]
+    return {"size": size, "h": _h(mesh), "cells": _ncells(mesh), "w_load": float(w),
+            "rel_error": abs(w - PCYL_REF) / PCYL_REF, "solve_s": time.perf_counter() - t0, "setup_s": setup}
+
+
+# the test level is a convergence check on coarse meshes (the 2 % needs the full level's);
+# measured errors: docs/notes-shell.md
+_PCYL_LEVELS = {"test": dict(sizes=(40.0, 30.0, 20.0), tol=0.08),
+                "full": dict(sizes=(20.0, 15.0, 10.0, 7.5, 6.0), tol=0.02)}
+
+
+def _pinched_cylinder_case(level: str) -> CaseResult:
+    t0 = time.perf_counter()
+    lv = _PCYL_LEVELS[level]
+    runs = [pinched_cylinder(s) for s in lv["sizes"]]
+    errs = [r["rel_error"] for r in runs]
+    # approached from below (the discrete shell is stiffer), the error shrinking at every
+    # refinement; otherwise the case fails whatever the last error
+    monotone = all(r["w_load"] < PCYL_REF for r in runs) and all(b < a for a, b in zip(errs, errs[1:]))
+    order = observed_order([r["h"] for r in runs], errs)
+    return CaseResult("shell-pinched-cylinder", error=float(errs[-1] if monotone else math.inf),
+                      tolerance=lv["tol"], order=order, expected_order=1.0, wall=time.perf_counter() - t0,
+                      details={"reference": PCYL_REF, "model": "octant, 3 symmetry edges, rigid diaphragm",
+                               "monotone_from_below": monotone, "levels": runs})
+
+
 # --------------------------------------------------------------------------- slit annulus (Sze 3.3)
 
 ANN = dict(Ri=6.0, Ro=10.0)
@@ -588,6 +651,8 @@ case("shell-scordelis-lo", "Scordelis–Lo roof (linear): midside deflection vs 
     _scordelis_case)
 case("shell-pinched-hemisphere", "pinched hemisphere, quarter model with symmetry edges: 0.094")(
     _hemisphere_case)
+case("shell-pinched-cylinder", "pinched cylinder (linear), octant with symmetry edges, diaphragm ends: 1.8248e-5")(
+    _pinched_cylinder_case)
 case("shell-slit-annulus", "Sze 3.3 slit annular plate, path-followed line load: tip deflections")(
     _annulus_case)
 case("shell-cip-penalty", "CIP penalty β ∈ {10..80}: spread of benchmark values vs discretisation error")(
