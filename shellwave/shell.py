@@ -281,8 +281,8 @@ class KoiterShell:
         # θ is measured from its rest value θ̄ (the same expression at u = 0) as in the interior
         for ft, tag in clamped:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
-            # the far side is the reference cell: θ = ½(n0·Fμ - N·μ), whose rest value
-            # ½(n0·μ - n0·μ) vanishes identically (n0 = k0.N), so θ̄ = 0 on any mesh
+            # the far side is the reference cell: θ = ½(n0·Fμ - N·μ); at u = 0 (F = P0, N = n0)
+            # both terms vanish since μ is tangent to the cell, so θ̄ = 0 on any mesh
             th = 0.5 * (ufl.dot(k0.N, k.F * mu) - ufl.dot(k.N, mu))
             E += (-ufl.dot(mu, Mmom * mu) * th + self.beta * D / hK * th**2) * ds(tag)
             self.terms.append(f"clamped edge {tag}")
