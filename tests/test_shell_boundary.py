@@ -6,9 +6,10 @@ mirror hinge θ = -2(N·e)(e·Fμ) has a rest value θ̄ ≠ 0 that must be subt
 interior hinges do), times the chemical factor fb of b̄ when the activation is on.
 
 Scale: the residual (energy) of a small physical load, a uniform 0.1 % stretch u = 1e-3 X
-with the activation off. Round-off of the rest state is ~1e-15 of it; the unsubtracted θ̄
-was ~1e-4 (docs/notes-shell.md). (The benchmarks' point loads are no scale for round-off:
-P = 1 on the E = 3e6, t = 3 cylinder strains it by ~1e-7, and its rest round-off is 2.5e-9 P.)
+with the activation off. Round-off of the rest residual is ~2e-16 of it; the unsubtracted θ̄
+left 7e-4 (hemisphere) and 3e-3 (octant) (docs/notes-shell.md). (The benchmarks' point loads
+are no scale for round-off: P = 1 strains the E = 3e6, t = 3 cylinder by ~1e-7, and its rest
+round-off is 2.5e-9 of the octant's load P/4.)
 
 No Dirichlet conditions: the whole residual vector counts, boundary dofs included. Serial
 only (nothing here depends on the distribution); four compiled variants.
