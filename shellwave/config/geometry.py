@@ -16,7 +16,7 @@ DEFAULTS: dict[str, dict[str, float]] = {
     "ellipsoid": {"a": 1.0, "b": 1.0, "c": 0.7},
     "cube": {"L": 1.0, "rounding": 0.0},
     "prism": {"a": 1.0, "length": 1.0, "rounding": 0.0},
-    "cylinder": {"R": 1.0, "length": 10.0},
+    "cylinder": {"R": 1.0, "length": 10.0, "octant": 0},
     "roof": {"R": 25.0, "length": 50.0, "angle": 40.0},
     "hemisphere": {"R": 10.0, "hole": 18.0, "quarter": 0},
     "strip": {"length": 12.0, "b": 1.0},
@@ -67,7 +67,7 @@ def check_params(kind: str, size: float, order: int, geometry: dict) -> dict[str
         bad = next(k for k in defaults if not isinstance(geometry.get(k, 0.0), (int, float)))
         raise ValueError(f"{bad}={geometry[bad]!r} is invalid for {kind}: need a number") from None
     for k, v in p.items():
-        if k in ("rounding", "quarter"):
+        if k in ("rounding", "quarter", "octant"):
             continue
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"{k}={v!r} is invalid for {kind}: need a finite value > 0")
@@ -82,6 +82,11 @@ def check_params(kind: str, size: float, order: int, geometry: dict) -> dict[str
             raise ValueError(f"quarter={geometry['quarter']!r} is invalid for hemisphere: "
                              "need 0 (full) or 1 (x >= 0, y >= 0)")
         p["quarter"] = int(p["quarter"])
+    if kind == "cylinder":
+        if p["octant"] not in (0.0, 1.0):
+            raise ValueError(f"octant={geometry['octant']!r} is invalid for cylinder: "
+                             "need 0 (full) or 1 (x >= 0, y >= 0, z <= length/2)")
+        p["octant"] = int(p["octant"])
     if kind == "annulus" and not p["Ri"] < p["Ro"]:
         raise ValueError(f"Ri={p['Ri']!r} is invalid for annulus: need 0 < Ri < Ro = {p['Ro']:g}")
     if "rounding" in p:
@@ -128,7 +133,7 @@ def area(kind: str, p: dict[str, float]) -> float:
     if kind == "prism":
         return math.sqrt(3) / 2 * p["a"] ** 2 + 3 * p["a"] * p["length"]
     if kind == "cylinder":
-        return 2 * math.pi * p["R"] * p["length"]
+        return 2 * math.pi * p["R"] * p["length"] / (8 if p["octant"] else 1)
     if kind == "roof":
         return math.radians(p["angle"]) * p["R"] * p["length"]
     if kind == "hemisphere":

@@ -9,7 +9,10 @@ Geometry conventions (other modules compute exact geodesics from them):
              ``[-length/2, length/2]`` (length = 1), triangle vertices at radius
              ``a/sqrt(3)`` and angles 90, 210, 330 degrees; optional ``rounding``.
 * cylinder   open lateral surface, radius ``R`` (1), z in ``[0, length]`` (10), no caps.
-             Edges "bottom" (z = 0), "top" (z = length).
+             Edges "bottom" (z = 0), "top" (z = length). ``octant`` (0) = 1 keeps x >= 0,
+             y >= 0, z <= length/2 (the pinched cylinder's eighth): edges "bottom", "mid"
+             (z = length/2), "sym_x" (x = 0), "sym_y" (y = 0); points "bottom" (R, 0, 0) and
+             "load" (R, 0, length/2).
 
 Open shell-benchmark surfaces (angles in degrees):
 
@@ -133,7 +136,7 @@ def _named_points(kind: str, p: dict[str, float]) -> dict[str, np.ndarray]:
         }
     elif kind == "cylinder":
         R, ln = p["R"], p["length"]
-        pts = {"bottom": (R, 0, 0), "top": (R, 0, ln)}
+        pts = {"bottom": (R, 0, 0)} | ({"load": (R, 0, ln / 2)} if p["octant"] else {"top": (R, 0, ln)})
     elif kind == "roof":
         R, a = p["R"], math.radians(p["angle"])
         pts = {"midside": (R * math.sin(a), 0, R * math.cos(a)), "crown": (0, 0, R)}
@@ -152,7 +155,8 @@ def _named_points(kind: str, p: dict[str, float]) -> dict[str, np.ndarray]:
 
 def _edge_tags(kind: str, p: dict[str, float]) -> dict[str, int]:
     """Boundary edge groups (gmsh physical curves) of each kind: name -> tag."""
-    names = {"cylinder": ["bottom", "top"], "roof": ["ends", "sides"],
+    names = {"cylinder": ["bottom"] + (["mid", "sym_x", "sym_y"] if p.get("octant") else ["top"]),
+             "roof": ["ends", "sides"],
              "hemisphere": ["hole", "equator"] + (["sym_x", "sym_y"] if p.get("quarter") else []),
              "strip": ["clamped", "free_end", "sides"],
              "annulus": ["slit_fixed", "slit_loaded", "inner", "outer"]}.get(kind, [])
@@ -255,9 +259,9 @@ def _add_geometry(gmsh, kind: str, p: dict[str, float]) -> dict[str, list[int]] 
             occ.synchronize()
             edges = [t for _, t in gmsh.model.getEntities(1)]
             occ.fillet([v], edges, [p["rounding"]])
-    elif kind == "cylinder":  # extrude a circle -> lateral surface only
-        c = occ.addCircle(0, 0, 0, p["R"])
-        occ.extrude([(1, c)], 0, 0, p["length"])
+    elif kind == "cylinder":  # extrude a circle (octant: a quarter arc) -> lateral surface only
+        c = occ.addCircle(0, 0, 0, p["R"], angle2=math.pi / 2 if p["octant"] else 2 * math.pi)
+        occ.extrude([(1, c)], 0, 0, p["length"] / (2 if p["octant"] else 1))
     elif kind == "roof":
         # Four patches (phi <> 0, y <> 0) so that crown and midside are patch corners.
         R, a, h = p["R"], math.radians(p["angle"]), p["length"] / 2
@@ -317,6 +321,8 @@ def _classify_edges(gmsh, kind: str, p: dict[str, float]) -> dict[str, list[int]
         near = {}
         if kind == "cylinder":
             near = {"bottom": x[2], "top": x[2] - p["length"]}
+            if p["octant"]:
+                near = {"bottom": x[2], "mid": x[2] - p["length"] / 2, "sym_x": x[0], "sym_y": x[1]}
         elif kind == "roof":
             near = {"ends": abs(x[1]) - p["length"] / 2,
                     "sides": abs(x[0]) - p["R"] * math.sin(math.radians(p["angle"]))}

@@ -7,9 +7,8 @@ Energy per reference area, traces with the rest metric ā:
 
 in the ambient 3x3 frame of the reference mesh: F = P0 + grad u, a = FᵀF, deformed normal
 N = (F t0)×(F t1)/|…| (t_i the columns of the geometry Jacobian), b = -Fᵀ grad N, computed
-as b_ji = N_l ∂_i F_lj (exact: N·F e_j = 0 pointwise). On the 632-cell P2 sphere this gives the
-same energy, residual and Jacobian norm to 13 digits as the grad-N form, compiles in 29 s
-instead of 57 s (-O1; 8.6 s at -O0) and assembles the Jacobian in 0.11 s instead of 0.16 s. The rest
+as b_ji = N_l ∂_i F_lj (exact: N·F e_j = 0 pointwise; the same values as the grad-N form,
+about twice as cheap to compile, docs/notes-shell.md). The rest
 state is chemically activated: ā = exp(-A_C c) ā₀, b̄ = (1 - A_I c) b̄₀ with ā₀, b̄₀ the same
 expressions at u = 0, so the undeformed mesh has exactly zero energy and residual.
 
@@ -20,7 +19,7 @@ continuity is restored on interior edges (C0 interior penalty, as for the biharm
 
 θ is the hinge angle between neighbouring cells (μ the in-surface conormal), θ̄ its rest
 value (times the same chemical factor as b̄), M = ∂W_B/∂b the bending moment. Dropping the
-consistency term leaves an O(1) inconsistency (measured: an error stuck at 5e-5).
+consistency term leaves an O(1) inconsistency (the error stops converging).
 
 Optional terms are built only when asked for: volume penalty μ_V (V - V̄)² (closed
 shells), gravity, a viscous increment η/(2Δt)‖u - uⁿ‖², point/line/surface loads,
@@ -62,15 +61,11 @@ from shellwave.physics.surface import reference_normal
 from shellwave.solvers.petsc import reason_name, scoped_options, set_from_options, weak_callback
 
 
-# x86-64-v3 = AVX2 + FMA (Intel since 2013, AMD since 2017): measured on the starfish shell at
-# 5182 cells, serial, -O2 -march=x86-64-v3 against -O1: residual 0.064 vs 0.077 s, Jacobian
-# 0.885 vs 0.972 s (-march=native: 0.064, 0.857), cold compile of the scene's forms 42 vs 31 s.
-# Chosen only where this CPU has those instructions; the flags are part of the JIT
-# cache's key, so a cache shared with an older CPU (which compiles -O1) cannot hand it AVX2 code
-# (-march=native could). -O1 elsewhere: it compiles ~40 % faster than -O2 and assembles as fast
-# without the wider instructions (measured: edge-term Jacobian 40 s vs 69 s compile, 0.049 vs
-# 0.045 s assembly). SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its coarse
-# meshes: ~4x faster compiles at ~2x slower assembly) replaces the choice.
+# -O2 -march=x86-64-v3 (AVX2 + FMA) only where this CPU has those instructions: faster assembly;
+# the flags are part of the JIT cache's key, so a cache shared with an older CPU cannot hand it
+# AVX2 code (-march=native could). -O1 elsewhere: compiles faster than -O2, assembles as fast
+# without the wider instructions. SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its
+# coarse meshes) replaces the choice. Timings: docs/notes-shell.md.
 _V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
 
 
@@ -107,15 +102,6 @@ class Material:
         if not -1.0 < self.nu < 0.5:
             raise InputError(f"shell.nu: {self.nu} out of range; must be in (-1, 0.5)")
 
-    @property
-    def D(self) -> float:
-        return self.Y * self.h**3 / (12 * (1 - self.nu**2))
-
-    @property
-    def C(self) -> float:
-        """Membrane stiffness prefactor Yh/(8(1-ν²)) of the strain a - ā."""
-        return self.Y * self.h / (8 * (1 - self.nu**2))
-
 
 @dataclass
 class Kinematics:
@@ -135,8 +121,8 @@ def kinematics(mesh, u=None) -> Kinematics:
     n = ufl.cross(g0, g1)
     N = n / ufl.sqrt(ufl.dot(n, n))
     # b = -Fᵀ grad N = N·grad F (the gradient of N·F = 0): the same value without
-    # differentiating N = n/|n|, which halves the Jacobian's compile time and makes its
-    # assembly 1.5x faster (measured in the module docstring).
+    # differentiating N = n/|n|, which halves the Jacobian's compile time and speeds up its
+    # assembly (docs/notes-shell.md).
     i, j, l = ufl.indices(3)
     b = ufl.as_tensor(N[l] * ufl.grad(F)[l, j, i], (j, i))
     return Kinematics(F=F, a=F.T * F, b=b, N=N)
@@ -251,10 +237,6 @@ class KoiterShell:
         self.beta = c(self.opt.beta)
         self.A_C, self.A_I = c(self.act.A_C), c(self.act.A_I)
 
-    def set_material(self, material: Material) -> None:
-        self.material = material
-        self.Y.value, self.h.value, self.nu.value = material.Y, material.h, material.nu
-
     def _energy(self, clamped, symmetry, line_loads, surface_load, edge_moments=()):
         self._constants()
         mesh, o = self.mesh, self.opt
@@ -295,19 +277,25 @@ class KoiterShell:
         E += (-Mnn * jump + self.beta * D / (2 * h_E) * jump**2) * self.dS
         self.terms.append("interior-penalty edges")
 
-        # weak rotation conditions on boundary edges (same CIP form, the far side fixed)
+        # weak rotation conditions on boundary edges (same CIP form, the far side fixed); each
+        # θ is measured from its rest value θ̄ (the same expression at u = 0) as in the interior
         for ft, tag in clamped:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
-            n0 = k0.N
-            th = 0.5 * (ufl.dot(n0, k.F * mu) - ufl.dot(k.N, mu))
+            # the far side is the reference cell: θ = ½(n0·Fμ - N·μ); at u = 0 (F = P0, N = n0)
+            # both terms vanish since μ is tangent to the cell, so θ̄ = 0 on any mesh
+            th = 0.5 * (ufl.dot(k0.N, k.F * mu) - ufl.dot(k.N, mu))
             E += (-ufl.dot(mu, Mmom * mu) * th + self.beta * D / hK * th**2) * ds(tag)
             self.terms.append(f"clamped edge {tag}")
         for ft, tag, normal in symmetry:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
             e = ufl.as_vector(np.asarray(normal, float) / np.linalg.norm(normal))
-            # mirror image as the neighbour: θ = N·Q F μ with Q = I - 2 e e (half the edge)
+            # mirror image as the neighbour: θ = N·Q F μ with Q = I - 2 e e (half the edge).
+            # θ̄ = -2(n0·e)(e·μ) ≠ 0 where the discrete surface meets the plane off 90°
+            # (curved P2 meshes); times the interior hinges' chemical factor fb
             th = -2.0 * ufl.dot(k.N, e) * ufl.dot(e, k.F * mu)
-            E += 0.5 * (-ufl.dot(mu, Mmom * mu) * th + self.beta * D / (2 * hK) * th**2) * ds(tag)
+            th0 = -2.0 * ufl.dot(k0.N, e) * ufl.dot(e, k0.F * mu)
+            jump_s = th - (th0 if fb is None else fb * th0)
+            E += 0.5 * (-ufl.dot(mu, Mmom * mu) * jump_s + self.beta * D / (2 * hK) * jump_s**2) * ds(tag)
             self.terms.append(f"symmetry edge {tag}")
 
         if o.gravity is not None:
@@ -626,8 +614,8 @@ class KoiterShell:
         """The smallest signed ratio of deformed to reference area element, (F t0 × F t1)·n₀/|n₀|²
         with n₀ = t0 × t1, over the mesh (at the points of a DG space of degree 2p), and where it is
         (reference coordinates). Below 0 the deformed surface folds back inside an element: its
-        normal flips, the hinge angle meets the atan2 cut at π and the energy jumps (measured on the
-        walking prism at mesh size 10: a fold in the end face, after which no Newton step converged)."""
+        normal flips, the hinge angle meets the atan2 cut at π and the energy jumps, and Newton stops
+        converging (docs/notes-shell.md)."""
         if not hasattr(self, "_ratio"):
             J = ufl.Jacobian(self.mesh)
             k = kinematics(self.mesh, self.u)
