@@ -41,7 +41,6 @@ from pathlib import Path
 
 import numpy as np
 from dolfinx import fem
-from dolfinx.fem.petsc import assign as fem_petsc_assign
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -93,6 +92,7 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
     chem_petsc = {k[len("chem_"):]: v for k, v in scene.petsc.items() if k.startswith("chem_")}
     return CoupledShell(surface.mesh, build_model(scene), mat, A_C=sh.A_C, A_I=sh.A_I, dt=scene.time.dt, length=ell,
                         options=CouplingOptions(mode=cp.mode, splitting=cp.splitting, refresh_its=cp.refresh_its,
+                                                ground_chord_its=cp.ground_chord_its,
                                                 max_cuts=cp.max_cuts, shell_rtol=cp.shell_rtol,
                                                 relax_steps=cp.relax_steps, wave_form=cp.wave_form,
                                                 adaptive_tol=scene.time.tol if scene.time.adaptive else None),
@@ -210,35 +210,6 @@ def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data
     arrival._t, arrival._c = list(data["arr_t"]), list(data["arr_c"])
     for k, v in meta["stats"].items():
         cs.stats[k] = v
-
-
-def _residual_plus_solve(cs: CoupledShell, comm) -> tuple[float, float]:
-    """Wall times (median of 3, slowest rank) of one shell residual assembly plus (a) one solve
-    with the kept LU, the unit the coupled step is measured in, and (b) one LU solve from the
-    matrix: numeric refactorisation of the kept Jacobian by the run's own PC, and solve (the
-    same matrix, so the same factors; the run is over)."""
-    sh = cs.shell
-    pc = sh.snes.getKSP().getPC()  # the LU kept by the chord iteration
-    x, b = sh.x.duplicate(), sh.b.duplicate()
-    fem_petsc_assign(sh.u, x)
-
-    def timed(refactorise: bool) -> float:
-        ts = []
-        for _ in range(3):
-            comm.barrier()
-            t0 = time.perf_counter()
-            sh._residual_impl(x, b)
-            if refactorise:
-                sh.A.assemble()  # a new matrix state: setUp factorises again (numeric)
-                pc.setUp()
-            pc.apply(b, x)
-            comm.barrier()
-            ts.append(time.perf_counter() - t0)
-        return float(comm.allreduce(sorted(ts)[1], op=MPI.MAX))
-
-    kept, fresh = timed(False), timed(True)
-    fem_petsc_assign(sh.u, sh.x)
-    return kept, fresh
 
 
 # -- the run -----------------------------------------------------------------------------------
@@ -452,7 +423,6 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
         t1 = time.perf_counter()
         save_checkpoint(outdir, cs, arrival, meta_now(nsteps), comm)
         phases.add("checkpoint", time.perf_counter() - t1)
-    unit, unit_lu = _residual_plus_solve(cs, comm)
 
     t1 = time.perf_counter()
     if writer:
@@ -495,9 +465,6 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
         "t_final": cs.t,
         "wall_time": {**phases.reduced(comm), **{f"loop_{k}": v for k, v in pt.items()},
                       "loop": loop_wall, "per_step": loop_wall / steps_run,
-                      "shell_residual_plus_lu_solve": unit, "step_over_residual_plus_solve": loop_wall / steps_run / unit,
-                      "shell_residual_plus_factorise_and_solve": unit_lu,
-                      "step_over_residual_plus_factorise_and_solve": loop_wall / steps_run / unit_lu,
                       "total": time.perf_counter() - wall0},
         "diagnostics": {"max_c_final": rows[-1][1], "volume_rel_error_max": max((abs(v) for v in vols), default=None),
                         "rotational_asymmetry_max": max((r[7] for r in shape_rows if np.isfinite(r[7])), default=None),

@@ -20,14 +20,18 @@ is compiled into it, and the shell is solved at c^{n+1}.
 
 Shell solves keep the Jacobian and its LU across steps (a chord method: SNES lag -1, the
 factorisation persists) and start from the extrapolation 2uⁿ − uⁿ⁻¹. The Jacobian is refreshed
-when a solve needed more iterations than a refresh costs (at least ``refresh_its``) or failed; a
-chord whose observed rate says it would need more than that stops early (``_chord_test``), and
+when a solve needed more than ``refresh_its`` iterations or failed; a chord whose observed rate
+says it would need more than that stops early (``_chord_test``), and
 after a fresh-but-frozen Jacobian failed, Newton goes first for the next solves. A failure of the shell or
 of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts`` levels)
 with a log line; beyond that the step fails with the solvers' reasons. With a viscous term,
 a failed shell solve is first retried as an overdamped relaxation at the frozen chemistry
 (``relax_steps`` pseudo-steps, viscosity raised where needed): a snap-through the single
 incremental step cannot follow (``CoupledShell._relax``; counted in stats "relaxations").
+
+Every solver decision follows from iteration counts and residual norms (SNES's, the same on
+every rank), never from measured time, so the same command gives the same numbers; the wall
+times in ``StepTimes`` are only reported.
 
 With ``adaptive_tol`` (scene: time.adaptive, time.tol) a step is taken as error-controlled
 substeps Δt/2^k (``CoupledShell._adaptive_step``, estimator timestepping.StepController).
@@ -72,8 +76,12 @@ CHORD = {"snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_max_it"
 class CouplingOptions:
     mode: str = "sensitive"
     splitting: str = "strang"
-    refresh_its: int = 8        # refresh the shell Jacobian after a solve with more iterations (or more
-                                # than half the measured cost of a refresh in iterations)
+    # refresh the shell Jacobian after a solve with more iterations; also a chord's budget. A
+    # refresh (assembly + LU) costs ~6 chord iterations at 1.4k triangles, ~30 at 19k: raise it there
+    refresh_its: int = 8
+    # on a split ground: a chord's budget before "ground" iterations (each re-factorised) take over;
+    # 3 of those cost about this many chord iterations (docs/notes-coupling.md)
+    ground_chord_its: int = 12
     max_cuts: int = 4           # step-cut levels (Δt/2^k) before giving up
     relax_steps: int = 200      # overdamped pseudo-steps a failed shell solve may relax by (0: none)
     # a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖ (F₀: the imbalance this step's change of c
@@ -158,9 +166,6 @@ class CoupledShell:
         self._skip_ground = self._ground_backoff = 0
         self._skip_predict = self._predict_backoff = 0
         self._chord_slow = None
-        self._refresh_cost = None   # seconds of one Jacobian assembly + factorisation
-        self._iter_cost = None      # seconds of one chord iteration (residual + solve)
-        self._ground_cost = None    # seconds of one "ground" iteration (KoiterShell._ground_update)
         self.controller = None
         self.level = 0              # adaptive mode: the next substep is dt/2^level
         if self.opt.adaptive_tol is not None:
@@ -232,32 +237,17 @@ class CoupledShell:
         self.stats["shell_solves"] += 1
         self.stats["shell_iterations"] += its
         self.stats["max_shell_iterations"] = max(self.stats["max_shell_iterations"], its)
-        # refresh when a solve took more iterations than a refresh costs in iterations
-        # (measured: ~6 at 1.4k triangles, ~30 at 19k on 2 ranks), at least refresh_its
-        # (wall times differ between ranks: the slowest rank's, so every rank decides alike;
-        # a rank-local decision deadlocked 2-rank runs, one rank assembling while the other solved)
-        comm = self.mesh.comm
-        refresh_t, iter_t = comm.allreduce(jac + fact, op=MPI.MAX), comm.allreduce(res + solve, op=MPI.MAX)
-        if refresh_t > 0:
-            self._refresh_cost = refresh_t
-        if its > 0:
-            per_it = iter_t / its
-            self._iter_cost = per_it if self._iter_cost is None else 0.5 * (self._iter_cost + per_it)
+        # SNES's iteration count is the same on every rank, so every rank decides alike
         if not sh.split_ground and its > self._refresh_limit():
             self._refresh = True
         return its
 
-    def _refresh_limit(self) -> float:
-        limit = self.opt.refresh_its
+    def _refresh_limit(self) -> int:
+        """A chord's iteration budget: a longer solve refreshes the Jacobian (on a split ground
+        the chord hands over to "ground" iterations instead, which cost a factorisation each)."""
         if self.shell.split_ground:
-            # the next attempt costs a factorisation per iteration, not a refresh; it takes
-            # 2–4 (measured, walking sphere at 2272 cells)
-            if self._ground_cost and self._iter_cost:
-                limit = max(limit, 3.0 * self._ground_cost / self._iter_cost)
-            return limit
-        if self._refresh_cost and self._iter_cost:
-            limit = max(limit, 0.5 * self._refresh_cost / self._iter_cost)
-        return limit
+            return max(self.opt.refresh_its, self.opt.ground_chord_its)
+        return self.opt.refresh_its
 
     def _chord_test(self, snes, its, norms, budget: bool = True, f0: float | None = None,
                     limit: float | None = None):
@@ -359,7 +349,6 @@ class CoupledShell:
             if newton_ls:
                 ls = sh.snes.getLineSearch()
                 plain, _ = ls.getType(), ls.setType(newton_ls)
-            t0 = time.perf_counter()
             try:
                 its = sh.solve(raise_on_failure=False)
             finally:
@@ -372,10 +361,7 @@ class CoupledShell:
             if how == "fresh":
                 self._fresh_backoff = 0 if its >= 0 else max(2 * self._fresh_backoff, 1)
                 self._skip_fresh = min(self._fresh_backoff, 8)
-            if how == "ground":  # the slowest rank's, so that every rank decides alike
-                per_it = self.mesh.comm.allreduce((time.perf_counter() - t0) / max(sh.snes.getIterationNumber(), 1),
-                                                  op=MPI.MAX)
-                self._ground_cost = per_it if self._ground_cost is None else 0.5 * (self._ground_cost + per_it)
+            if how == "ground":
                 self._ground_backoff = 0 if its >= 0 else max(2 * self._ground_backoff, 1)
                 self._skip_ground = min(self._ground_backoff, 8)
             if its >= 0 and how in ("ground", "fresh") and split:
