@@ -68,7 +68,7 @@ def main():
         err_k = float(np.max(np.abs(k[:n, 1:] - ref[5][:n, 1:])))
         err_c = abs(s["diagnostics"]["max_c_final"] - ref[4]["diagnostics"]["max_c_final"])
         rows.append({"run": name, "splitting": split, "dt": dt, "shell_rtol": tol, "loop_s": s["wall_time"]["loop"],
-                     "per_step_s": s["wall_time"]["per_step"], "ratio": s["wall_time"]["step_over_residual_plus_solve"],
+                     "per_step_s": s["wall_time"]["per_step"],
                      "shell_its_per_solve": s["shell"]["mean_iterations_per_solve"],
                      "jacobian_refreshes": s["shell"]["jacobian_refreshes"], "kymograph_err": err_k, "max_c_err": err_c,
                      "substeps": s["shell"].get("substeps", s["steps"]), "rejected": s["shell"].get("rejected_substeps", 0)})

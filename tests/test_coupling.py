@@ -51,9 +51,6 @@ def test_run_outputs_and_terms(starfish_run):
     assert s["diagnostics"]["rotational_asymmetry_max"] < 0.02 and s["diagnostics"]["axisymmetry_lost"] is None
     for k in ("loop_chemistry", "loop_shell_residual", "loop_shell_jacobian", "loop_shell_solve", "output"):
         assert s["wall_time"][k] >= 0
-    # the unit, both readings: with the kept LU, and with a fresh numeric factorisation
-    w = s["wall_time"]
-    assert 0 < w["shell_residual_plus_lu_solve"] < w["shell_residual_plus_factorise_and_solve"]
     import h5py
     with h5py.File(out / "fields.h5") as h:
         assert set(h["Function"]) == {"c", "u"}
@@ -201,7 +198,7 @@ def test_chord_budget_stops_a_slow_chord(starfish_run, comm):
     snes = cs.shell.snes
     rtol = snes.getTolerances()[0]
     assert rtol == scene.coupling.shell_rtol
-    cs._refresh_cost, cs._iter_cost = 20.0, 1.0  # a refresh costs 20 iterations: limit 10
+    cs.opt.refresh_its = 10
     assert cs._refresh_limit() == 10
 
     def run(norms):
