@@ -87,7 +87,7 @@ class CouplingOptions:
     # a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖ (F₀: the imbalance this step's change of c
     # left after the predictor), or below the floor shell_atol × Y h ℓ. The residual is
     # always measured afresh, so these errors do not accumulate over steps.
-    shell_rtol: float = 1e-3   # measured: kymograph change 4e-4 vs 1e-8 (dt error 1.6e-2), 38 % faster
+    shell_rtol: float = 1e-3   # its error stays far below the time step's (docs/notes-coupling.md)
     shell_atol: float = 1e-12
     adaptive_tol: float | None = None  # if set: substeps <= dt chosen by the chemistry's local error
     # "material": the time derivatives at fixed material points (MODEL.md §1.4 as written);
@@ -134,10 +134,7 @@ class CoupledShell:
         sopt = shell_options or ShellOptions()
         ground = {"snes_linesearch_type": "bt"} if sopt.ground is not None else {}  # on the energy: see KoiterShell
         # Newton's attempts backtrack on ‖F‖ (the chord's take plain steps: a line search needs a
-        # true Newton direction). Measured on prism-edge at 5670 cells: plain Newton from the
-        # predictor failed (DIVERGED_MAX_IT after 30) at t = 0.1 and 0.12 and at 0.12 the
-        # relaxation had to take over; backtracking, the first Newton failure of the crossing is
-        # at its last step (t = 1.64).
+        # true Newton direction); plain Newton steps overshoot at sharp edges (notes-coupling.md)
         user_ls = "snes_linesearch_type" in sopt.petsc_options or \
             PETSc.Options().hasName(sopt.prefix + "snes_linesearch_type")
         self._newton_ls = None if user_ls or ground else "bt"
@@ -254,18 +251,16 @@ class CoupledShell:
         """SNES convergence test of a chord attempt: PETSc's default test (rtol, atol, max_it)
         plus a budget. A chord that will not converge within the refresh limit (rate from its
         last two iterations) leads to a refresh after the solve anyway, so when more than 3
-        iterations are still to go it stops now and the fresh Jacobian does the rest
-        (measured on the starfish: chords of 13–30 iterations where a fresh Jacobian takes 2–4).
-        Without ``budget`` (a fresh-but-frozen Jacobian, followed only by Newton) it stops only
-        a chord that diverges: ‖F‖ not lower than two iterations before (measured on the
-        starfish's refocusing: such chords ran 4–15 iterations on to an overflow)."""
+        iterations are still to go it stops now and the fresh Jacobian does the rest (which
+        takes far fewer). Without ``budget`` (a fresh-but-frozen Jacobian, followed only by
+        Newton) it stops only a chord that diverges: ‖F‖ not lower than two iterations before
+        (such chords otherwise run on to an overflow). Measurements: docs/notes-coupling.md."""
         R = PETSc.SNES.ConvergedReason
         fnorm = norms[2]
         rtol, atol, _, max_it = snes.getTolerances()
         if self.shell.opt.ground is not None:
-            # Newton's last (quadratic) step lands far below rtol, a chord just below it: on the
-            # walking prism the contact force then differed from Newton's by up to 2e-3 of the
-            # weight (a viscous share). A decade lower costs the chord ≈ 2 more residuals.
+            # Newton's last (quadratic) step lands far below rtol, a chord just below it: a decade
+            # lower makes the chord's contact force Newton's, for ≈ 2 more residuals
             rtol *= 0.1
         if its == 0:  # (f0: the residual the tolerance is relative to, if not this solve's first)
             self._chord_f = [] if f0 is None else [f0]
@@ -300,24 +295,20 @@ class CoupledShell:
         sh = self.shell
         u_try = sh.u.x.array.copy()
         # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
-        # nonlinearity (measured: it failed after 30 iterations on most steps): go to Newton;
-        # where a fresh-but-frozen Jacobian just failed (strongly nonlinear steps, e.g. the
-        # starfish's refocusing at the antipode: 6 steps in a row), Newton goes first for the
-        # next 1, 2, 4, 8 solves (doubling while it keeps failing)
+        # nonlinearity: go to Newton; where a fresh-but-frozen Jacobian just failed (strongly
+        # nonlinear steps come in runs), Newton goes first for the next 1, 2, 4, 8 solves
+        # (doubling while it keeps failing)
         # With the ground's Jacobian split off (KoiterShell._ground_update), the kept LU's chord
         # (cheap iterations) hands over where it stalls to "ground": iterations on the kept shell
-        # Jacobian plus the ground's at each iterate, re-factorised (measured on the walking
-        # sphere at 2272 cells: the residuals of Newton's to 2 digits, without its shell
-        # assembly), continuing from the chord's last iterate. A refresh ("fresh") assembles
-        # the shell's part at the predictor, then does the same.
+        # Jacobian plus the ground's at each iterate, re-factorised (Newton's residuals without
+        # its shell assembly), continuing from the chord's last iterate. A refresh ("fresh")
+        # assembles the shell's part at the predictor, then does the same.
         split = sh.split_ground
         if split:
-            # where the shell's own nonlinearity, not the ground's, stalls the chord (measured on
-            # the walking prism: Newton in 2, "ground" up to 30) the "ground" attempt stops after
-            # refresh_its iterations and is skipped for the next 1, 2, 4, 8 solves while that goes
-            # on. (Not a chord's rate test: like Newton's, its early iterations are slow, the
-            # later ones fast; stopped by that test after 2, Newton then took 4–9 from the
-            # predictor, measured on the walking sphere past its 4th firing.)
+            # where the shell's own nonlinearity, not the ground's, stalls the chord the "ground"
+            # attempt stops after refresh_its iterations and is skipped for the next 1, 2, 4, 8
+            # solves while that goes on. (Not a chord's rate test: like Newton's, its early
+            # iterations are slow, the later ones fast.)
             ground = [] if self._skip_ground > 0 else ["ground"]
             self._skip_ground = max(self._skip_ground - 1, 0)
             attempts = (["fresh"] if self._refresh else ["chord"] + ground) + ["newton"]
@@ -366,20 +357,16 @@ class CoupledShell:
                 self._skip_ground = min(self._ground_backoff, 8)
             if its >= 0 and how in ("ground", "fresh") and split:
                 # the shell's part is renewed only by a Newton solve, where "ground" failed
-                # (measured, walking sphere: renewing it after a "ground" solve of more than 4
-                # iterations, 13 instead of 1 shell Jacobian in 20 steps, 1.32 s per step against 1.02);
-                # on the ground the block below keeps the LU (no refresh)
+                # (renewing it after long "ground" solves cost more than it saved); on the ground
+                # the block below keeps the LU (no refresh)
                 self.stats["ground_solves"] += 1
             if its >= 0:
                 # the kept LU is Newton's last: pinned shells refresh it at the next predictor
-                # ("fresh"); on the ground the next solve tries a chord on it first (measured on
-                # the walking sphere, 632 cells, 60 steps, before the ground's rtol/10: 28 % less
-                # loop time, the trajectory within 2e-8 ℓ; a chord that stalls stops within a few
-                # residuals, then Newton)
+                # ("fresh"); on the ground the next solve tries a chord on it first (cheaper, the
+                # same trajectory; a chord that stalls stops within a few residuals, then Newton)
                 self._refresh = how.startswith("newton") and sh.opt.ground is None
-                # only the last state converged (measured: the ascidian's conservative run from t ≈ 1.5,
-                # Newton from the predictor failing after 30 iterations at every step, from uⁿ in 4):
-                # no predictor for the next 1, 2, 4, 8 solves (doubling while it keeps happening)
+                # only the last state converged (the predictor misleads in runs of steps): no
+                # predictor for the next 1, 2, 4, 8 solves (doubling while it keeps happening)
                 if how == "newton from the last state":
                     self._predict_backoff = max(2 * self._predict_backoff, 1)
                     self._skip_predict = min(self._predict_backoff, 8)
@@ -411,7 +398,7 @@ class CoupledShell:
     def _relax(self, u_start: np.ndarray) -> tuple[int, str]:
         """Overdamped relaxation at the new (frozen) chemistry, for a snap-through that one
         incremental step at the scene's viscosity η cannot follow (its Hessian + η is indefinite:
-        measured on the walking prism, Newton then creeps downhill for 100+ iterations).
+        Newton then creeps downhill for many iterations).
 
         Pseudo-steps, each anchored at the last state (viscous and friction terms), with η raised
         ×4 until a step converges and lowered ×4 after easy ones; done when a step converges at
@@ -432,7 +419,7 @@ class CoupledShell:
                 if its < 0:
                     sh.u.x.array[:] = u_n
                     fails += 1
-                    # (measured on the ascidian: relaxations that succeed fail ≤ 5 pseudo-steps)
+                    # (relaxations that succeed fail only a few pseudo-steps: notes-coupling.md)
                     if m >= 4.0**7 or fails >= 8:
                         limit = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
                         why = (f"relaxation gave up after {limit} ("
@@ -476,8 +463,8 @@ class CoupledShell:
         """Equilibrium for the initial concentration (continuation in its amplitude).
 
         On the ground the weight is ramped with the activation; where the static continuation
-        meets a limit point (measured: the prism at 0.919 of its weight; the buckling sphere at
-        size 0.075 at 0.94 of its initial pulse) the shell is taken the rest of the way by
+        meets a limit point (as the prism under its weight and the buckling sphere do:
+        docs/notes-coupling.md) the shell is taken the rest of the way by
         overdamped steps, which pass a snap-through that statics cannot (a shell without
         viscosity stops there with the reason)."""
         from shellwave.shell import continuation
@@ -525,9 +512,8 @@ class CoupledShell:
         """A pinned shell starts in equilibrium with c⁰: the continuation's solves carry the
         viscous term η/2‖u − u_prev‖² anchored at the undeformed shell, which holds soft (bending)
         modes back, so the start depended on η and on whether an output solve followed
-        (measured: the pole's r_H at t = 0 was 7.49 after Strang's output solve, 4.89 without,
-        i.e. lie; 5.1 apart between η and 16η). Newton at η = 0 from that state; if it fails,
-        the overdamped state stays (logged)."""
+        (docs/notes-coupling.md). Newton at η = 0 from that state; if it fails, the overdamped
+        state stays (logged)."""
         sh, eta0 = self.shell, float(self.shell.eta.value)
         keep = sh.u.x.array.copy()
         sh.eta.value = 0.0
@@ -648,9 +634,8 @@ class CoupledShell:
         (coarser by at most one level, where the substep grid allows it). The shell sees
         each substep as a step with the scene's viscosity η/Δt taken as η/h: the viscous
         increment is a per-step regularisation (the quasi-static limit is η → 0), so an
-        adaptive run tends to the fixed-step run of its substeps (measured: with η/Δt scaled
-        to a fixed η instead, 16 substeps of 0.01 and 16 steps of 0.01 differed by 9e-3 in
-        the pole's curvature radius at t = 0.16)."""
+        adaptive run tends to the fixed-step run of its substeps (with η/Δt scaled to a fixed
+        η instead it did not: docs/notes-coupling.md)."""
         ctl, dt, kmax = self.controller, self.dt, self.opt.max_cuts
         if not ctl.times:
             ctl.push(self.t, self._chem_owned())
@@ -739,8 +724,7 @@ class CoupledShell:
             self.equilibrate(self.chem.c.x.array, predict=self._dt_old is not None,
                              dt=None if self._dt_old is None else 0.5 * self._dt_old)
         except SolverError as e:
-            # the step itself converged; losing the run to its output would be worse (measured:
-            # the buckling sphere at size 0.1 stopped at t = 3 on this solve alone)
+            # the step itself converged; losing the run to its output would be worse
             put_back()
             self.stats["unsynced_outputs"] += 1
             log.warning("t=%.6g: the shell equilibrium of the written c failed (%s); the written u is the "
