@@ -79,9 +79,9 @@ class CouplingOptions:
     # refresh the shell Jacobian after a solve with more iterations; also a chord's budget. A
     # refresh (assembly + LU) costs ~6 chord iterations at 1.4k triangles, ~30 at 19k: raise it there
     refresh_its: int = 8
-    # on a split ground: a chord's budget before "ground" iterations (each re-factorised) take over;
-    # 3 of those cost about this many chord iterations (docs/notes-coupling.md)
-    ground_chord_its: int = 12
+    # on a split ground: a chord's budget (at least refresh_its) before "ground" iterations, each
+    # re-factorised, take over; 8 is what the timed rule gave at its median (docs/notes-coupling.md)
+    ground_chord_its: int = 8
     max_cuts: int = 4           # step-cut levels (Δt/2^k) before giving up
     relax_steps: int = 200      # overdamped pseudo-steps a failed shell solve may relax by (0: none)
     # a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖ (F₀: the imbalance this step's change of c

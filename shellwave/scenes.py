@@ -161,7 +161,7 @@ class CouplingSection(Section):
     mode: str = _spec("sensitive", choices=("sensitive", "insensitive"))
     splitting: str = _spec("strang", choices=("strang", "lie"))
     refresh_its: int = _spec(8, lo=1, hi=100)
-    ground_chord_its: int = _spec(12, lo=1, hi=100, doc="split ground: a chord's iteration budget before \"ground\" "
+    ground_chord_its: int = _spec(8, lo=1, hi=100, doc="split ground: a chord's iteration budget before \"ground\" "
                                   "iterations take over (a count, not a timing: runs repeat)")
     max_cuts: int = _spec(4, lo=0, hi=12)
     relax_steps: int = _spec(200, lo=0, hi=10000)
