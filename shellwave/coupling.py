@@ -76,8 +76,8 @@ CHORD = {"snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_max_it"
 class CouplingOptions:
     mode: str = "sensitive"
     splitting: str = "strang"
-    # refresh the shell Jacobian after a solve with more iterations; also a chord's budget. A
-    # refresh (assembly + LU) costs ~6 chord iterations at 1.4k triangles, ~30 at 19k: raise it there
+    # refresh the shell Jacobian after a solve with more iterations; also a chord's budget (large
+    # meshes, where a refresh costs more chord iterations, may want more: docs/notes-coupling.md)
     refresh_its: int = 8
     # on a split ground: a chord's budget (at least refresh_its) before "ground" iterations, each
     # re-factorised, take over; 8 is what the timed rule gave at its median (docs/notes-coupling.md)
