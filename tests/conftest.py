@@ -71,11 +71,28 @@ def run_cli(*args, cwd=None, np=1, timeout=600):
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
+@pytest.hookimpl(wrapper=True)
 def pytest_collection_modifyitems(config, items):
     """Under `pytest -n N --dist loadgroup` (make test) a test file's tests stay on one worker,
     so its module fixtures (compiled shells, runs) are built once; the demos, each its own
-    mpiexec run with no fixture, go to whichever worker is free (one file of them was the
-    serial phase's longest unit)."""
+    mpiexec run with no fixture, go to whichever worker is free.
+
+    Two things kept the groups from working (issue 29): the marks were added after
+    pytest-xdist's worker had read them (its own pytest_collection_modifyitems appends
+    "@group" to the node ids the scheduler groups by), and pytest 9.2 keeps a node's id in
+    `_id`, so xdist 3.8's `item._nodeid = ...` no longer changes it (pytest-xdist issue
+    1386). A wrapper adds the marks before every other implementation and puts the suffix
+    on the id itself after them, where xdist's did not."""
     for item in items:
         if item.path.name != "test_demos.py":
             item.add_marker(pytest.mark.xdist_group(item.path.stem))
+    result = yield
+    if getattr(config.option, "loadgroup", False):  # set in xdist workers only
+        from _pytest.nodeid import NodeId
+        for item in items:
+            names = sorted({str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+                            for m in item.iter_markers("xdist_group")})
+            suffix = "@" + "_".join(names)
+            if names and not item.nodeid.endswith(suffix) and isinstance(getattr(item, "_id", None), NodeId):
+                item._id = NodeId.parse(item.nodeid + suffix)
+    return result
