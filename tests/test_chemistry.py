@@ -10,8 +10,6 @@ from dolfinx import fem
 from shellwave.chemistry import FitzHughNagumo, SurfaceChemistry, Telegraph
 from shellwave.errors import InputError, SolverError
 
-pytestmark = pytest.mark.parallel
-
 
 def _damped(t, omega2, alpha):
     """a'' + α a' + ω² a = 0, a(0) = 1, a'(0) = 0 (under- or overdamped)."""
@@ -40,6 +38,7 @@ def _run_mode(surface, *, scheme, degree, dt, T, alpha=0.0, petsc_options=None, 
     return chem, _mode_error(chem, _damped(chem.t, 2.0, alpha))
 
 
+@pytest.mark.parallel
 def test_cn_p2_l1_mode_and_jacobian_reuse(sphere_p2):
     chem, err = _run_mode(sphere_p2, scheme="cn", degree=2, dt=0.01, T=1.0, alpha=0.1)
     assert err < 2e-4, err
@@ -163,6 +162,7 @@ def _factor(chem):
     return ksp.getPC().getFactorMatrix()
 
 
+@pytest.mark.parallel
 @pytest.mark.parametrize("scheme", ["cn", "imex"])
 def test_factor_options_reach_the_chemistry_lu(sphere_p2, scheme):
     """A scene's chem_mat_mumps_* options (read by the factor at its first factorisation, inside

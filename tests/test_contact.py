@@ -17,7 +17,6 @@ from shellwave.contact import Ground, resting_height
 from shellwave.errors import InputError
 from shellwave.shell import KoiterShell, Material, ShellOptions
 
-pytestmark = pytest.mark.parallel
 
 ETA = 1e-3  # η/Δt of the viscous increment
 
@@ -45,6 +44,7 @@ def _p(d, ground, h):
     return k * s * 0.5 * (1 + np.tanh(0.5 * d / delta))
 
 
+@pytest.mark.parallel
 def test_weight_is_carried(plate):
     sh, ground, _ = plate
     h = sh.material.h
@@ -93,6 +93,7 @@ def test_ground_validation(kw, key):
         Ground(**kw)
 
 
+@pytest.mark.parallel
 def test_split_ground_jacobian_after_a_rigid_shift(plate):
     """The coupled chord's Jacobian (KoiterShell._ground_update): the shell's part kept from
     an assembly at u₁, the ground's at u₂. A rigid shift leaves the shell's part unchanged

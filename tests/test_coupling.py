@@ -17,7 +17,6 @@ from shellwave.coupled_run import build_coupled, run_coupled
 from shellwave.errors import InputError, SolverError
 from shellwave.simulation import build_surface
 
-pytestmark = pytest.mark.parallel
 
 # start_steps = 1: the mild starfish start needs no continuation (the same equilibrium to 1e-12
 # as 4 steps, measured; the start was 9 of a run's 12 s)
@@ -38,6 +37,7 @@ def starfish_run(tmp_path_factory, comm):
     return scene, out, Path(base)
 
 
+@pytest.mark.parallel
 def test_run_outputs_and_terms(starfish_run):
     scene, out, _ = starfish_run
     s = _summary(out)
@@ -63,6 +63,7 @@ def test_run_outputs_and_terms(starfish_run):
     assert kymo.shape[0] == 3 and np.all(np.isfinite(kymo))
 
 
+@pytest.mark.parallel
 def test_a_run_frees_its_communicators(starfish_run, comm):
     """A finished run releases its solvers and their MPI communicators (measured: 29–32 kept
     per run when the PETSc callbacks held the solver, 0 serially and 8 on 2 ranks now)."""
@@ -120,6 +121,7 @@ def _same_shape_rows(full, part):
     assert np.max(np.abs(ra - rb)) < 1e-11, np.max(np.abs(ra - rb))
 
 
+@pytest.mark.parallel
 def test_resume_equals_uninterrupted(starfish_run, tight_run, comm):
     _, _, base = starfish_run
     full = tight_run

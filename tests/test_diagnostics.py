@@ -5,9 +5,8 @@ import pytest
 
 from shellwave.diagnostics import ArrivalTimes, gather_nodal
 
-pytestmark = pytest.mark.parallel
 
-
+@pytest.mark.parallel
 def test_peak_and_crossing_of_a_travelling_gaussian(sphere_p2):
     from dolfinx import fem
     V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 1))

@@ -7,9 +7,8 @@ from dolfinx import fem
 from shellwave.errors import InputError, SolverError
 from shellwave.io import FieldWriter, next_free_dir, prepare_output_dir
 
-pytestmark = pytest.mark.parallel
 
-
+@pytest.mark.parallel
 def test_existing_nonempty_folder_is_refused(shared_tmp, comm):
     out = shared_tmp / "run"
     prepare_output_dir(comm, out, shared_tmp / "unused")
@@ -22,6 +21,7 @@ def test_existing_nonempty_folder_is_refused(shared_tmp, comm):
     assert (out / "keep.txt").read_text() == "precious"
 
 
+@pytest.mark.parallel
 def test_default_folders_are_numbered(shared_tmp, comm):
     a = prepare_output_dir(comm, None, shared_tmp / "scene")
     b = prepare_output_dir(comm, None, shared_tmp / "scene")
@@ -29,6 +29,7 @@ def test_default_folders_are_numbered(shared_tmp, comm):
     assert next_free_dir(shared_tmp / "scene").name == "scene-003"
 
 
+@pytest.mark.parallel
 def test_field_writer_interpolates_to_geometry_degree_and_refuses_nan(sphere_p2, shared_tmp):
     V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 1))
     f = fem.Function(V, name="c")

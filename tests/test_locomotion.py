@@ -11,8 +11,6 @@ from mpi4py import MPI
 from shellwave import scenes
 from shellwave.locomotion import HEADER, firings, period, pulse_steps
 
-pytestmark = pytest.mark.parallel
-
 
 def test_period_and_steps_of_a_known_signal():
     T, v = 276.0, 1e-4
@@ -43,6 +41,7 @@ def walking_run(tmp_path_factory):
     return _run(comm, Path(base) / "world")
 
 
+@pytest.mark.parallel
 def test_walking_pipeline(walking_run):
     out = walking_run
     s = json.loads((out / "summary.json").read_text())
@@ -60,6 +59,7 @@ def test_walking_pipeline(walking_run):
     assert np.isfinite(data["stored_energy"]).all()
 
 
+@pytest.mark.parallel
 def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
     comm = MPI.COMM_WORLD
     if comm.size == 1:

@@ -8,8 +8,6 @@ from shellwave.shell import Material
 from shellwave.verify import load_all
 from shellwave.verify.shells import incompatible_sphere_radius
 
-pytestmark = pytest.mark.parallel
-
 
 @pytest.mark.parametrize("name", ["shell-rest", "shell-compatible-sphere", "shell-incompatible-sphere"])
 def test_sphere_cases(name):
@@ -138,10 +136,13 @@ def test_thin_shell_and_curvature_inversion_converge_or_stop_cleanly():
     assert np.isfinite(inv.u.x.array).all()
 
 
+@pytest.mark.parallel
 def test_one_and_two_ranks_agree():
     """The distributed solve (shared-facet ghosting, interior-facet terms across ranks) gives
     the serial answer: compare with the same problem on COMM_SELF on every rank."""
     from mpi4py import MPI
+    if MPI.COMM_WORLD.size == 1:
+        pytest.skip("compares a distributed run with a serial one: the 2-rank session")
 
     from shellwave.verify.shells import deformed_nodes, sphere_fit, sphere_shell
     radii = {}
@@ -161,6 +162,7 @@ def test_one_and_two_ranks_agree():
     ("cube", 12 * np.pi / 2),
     ("prism", 3 * 2 * np.pi / 3 + 6 * np.pi / 2),
 ])
+@pytest.mark.parallel
 def test_hinge_angle_is_the_fold_angle_of_sharp_edges(kind, exact):
     """∫ θ ds over the interior edges of the undeformed faceted mesh = Σ length × fold angle.
     The sine measure ½[N⁺·μ⁻ + N⁻·μ⁺] gives 12 (cube) and 3·sin(2π/3) + 6 (prism) instead."""

@@ -12,9 +12,8 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from shellwave.verify import REGISTRY
 from shellwave.verify import benchmarks
 
-# "test" levels run in make test (serial and 2 ranks); the "full" levels are slow (~15 min serial).
-pytestmark = pytest.mark.parallel
 
+# "test" levels run in make test, the "full" levels are slow (~15 min serial: make test-full).
 CASES = ["shell-strip-roll", "shell-cantilever-moment", "shell-scordelis-lo", "shell-pinched-hemisphere",
          "shell-slit-annulus", "shell-cip-penalty"]
 
@@ -34,8 +33,11 @@ def test_benchmark_full_level(name):
     assert r.passed, r
 
 
+@pytest.mark.parallel
 def test_scordelis_lo_same_on_one_and_all_ranks():
     """The midside deflection on COMM_WORLD equals a serial (COMM_SELF) solve on every rank."""
+    if MPI.COMM_WORLD.size == 1:
+        pytest.skip("compares a distributed run with a serial one: the 2-rank session")
     world = benchmarks._roof(2.5)["w_midside"]
     serial = benchmarks._roof(2.5, comm=MPI.COMM_SELF)["w_midside"]
     # every rank got the same world value, and it matches the serial one

@@ -1,7 +1,7 @@
 """Laplace–Beltrami spectra: verification cases at level "test" and rank-count independence.
 
-Marked ``parallel``: under ``mpiexec -n 2`` every rank runs the same collectives (the
-cases are collective and return identical results on every rank).
+The rank-count tests are marked ``parallel`` and skip on one rank (where COMM_WORLD is a
+serial run and the comparison would be with itself): ``mpiexec -n 2`` runs them.
 """
 
 import json
@@ -24,7 +24,6 @@ def _print(result) -> None:
         print(json.dumps(result.as_dict(), indent=1, default=float))
 
 
-@pytest.mark.parallel
 def test_lb_eigen_sphere():
     r = load_all()["lb-eigen-sphere"].run("test")
     _print(r)
@@ -37,14 +36,12 @@ def test_lb_eigen_sphere():
         assert d["lambda0_max_abs"] < 1e-10, (label, d)
 
 
-@pytest.mark.parallel
 def test_lb_eigen_sphere_sweep():
     samples = load_all()["lb-eigen-sphere"].sweep("test")
     assert sorted({s.series for s in samples}) == ["P1/geom1", "P1/geom2", "P2/geom1", "P2/geom2"]
     assert all(np.isfinite(s.error) and s.wall > 0 and s.params["dofs"] > 0 for s in samples)
 
 
-@pytest.mark.parallel
 def test_lb_eigen_dilated():
     r = load_all()["lb-eigen-dilated"].run("test")
     _print(r)
@@ -53,6 +50,8 @@ def test_lb_eigen_dilated():
 
 @pytest.mark.parallel
 def test_eigenvalues_identical_on_every_rank():
+    if COMM.size == 1:
+        pytest.skip("one rank has nothing to compare with: the 2-rank session")
     m = meshes.build("sphere", size=0.3, order=2).mesh
     ev = spectra.laplace_beltrami_eigenvalues(m, degree=2, n=10)
     gathered = COMM.allgather(ev)
@@ -62,6 +61,8 @@ def test_eigenvalues_identical_on_every_rank():
 @pytest.mark.parallel
 def test_parallel_matches_serial():
     """Distributed eigenvalues equal a COMM_SELF computation on rank 0 to 1e-10 (absolute)."""
+    if COMM.size == 1:
+        pytest.skip("on one rank COMM_WORLD is a serial run: the 2-rank session compares")
     size, n, lam = 0.2, 25, 1.3
 
     def spectra_on(comm):

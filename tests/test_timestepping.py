@@ -11,8 +11,6 @@ from mpi4py import MPI
 
 from shellwave.timestepping import StepController
 
-pytestmark = pytest.mark.parallel
-
 
 def _cn(lam: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
     """Crank–Nicolson step of y' = λ y."""

@@ -13,11 +13,11 @@ from shellwave import geodesics, meshes
 from shellwave.verify import load_all
 from shellwave.verify import arrival as A
 
-pytestmark = pytest.mark.parallel
 
 SIGMA, H = 0.1, 0.03
 
 
+@pytest.mark.parallel
 @pytest.mark.parametrize("name", ["arrival-cube", "arrival-prism"])
 def test_case_passes(name, comm):
     r = load_all()[name].run("test")

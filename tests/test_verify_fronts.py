@@ -5,8 +5,6 @@ import pytest
 import shellwave  # noqa: F401  (MPI before PETSc)
 from shellwave.verify import load_all
 
-pytestmark = pytest.mark.parallel
-
 
 @pytest.mark.parametrize("name", ["nagumo-front-cylinder", "fhn-pulse-cylinder"])
 def test_case_passes(name):

@@ -4,8 +4,6 @@ import pytest
 
 from shellwave.verify import load_all
 
-pytestmark = pytest.mark.parallel
-
 
 @pytest.mark.parametrize("name", ["telegraph-sphere", "telegraph-conservation", "telegraph-dilated"])
 def test_case_passes(name):
