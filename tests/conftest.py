@@ -65,6 +65,24 @@ def cli_command(*args, np=1) -> tuple[list[str], dict]:
     return cmd, env
 
 
+def cli_in_process(capfd, *args):
+    """`shellwave ARGS` called in this process (``shellwave.cli.main``): exit status, stdout and
+    stderr (file-descriptor level, as a subprocess would show them) in run_cli's shape. For
+    what needs no subprocess: errors found before or while setting up a run, short commands.
+    Not for PETSc options after ``--`` (they would stay in this process's options database)."""
+    from types import SimpleNamespace
+
+    from shellwave import cli
+    assert "--" not in args, "PETSc options stay in the process's database: use run_cli"
+    capfd.readouterr()
+    try:
+        code = cli.main([str(a) for a in args])
+    except SystemExit as e:  # argparse
+        code = e.code if isinstance(e.code, int) else 1
+    out, err = capfd.readouterr()
+    return SimpleNamespace(returncode=code, stdout=out, stderr=err)
+
+
 def run_cli(*args, cwd=None, np=1, timeout=600):
     """Run the shellwave command line in a subprocess (serial tests only)."""
     cmd, env = cli_command(*args, np=np)

@@ -1,19 +1,23 @@
-"""The command line as a user meets it: exit codes, one-line errors, outputs, 1 vs 2 ranks."""
+"""The command line as a user meets it: exit codes, one-line errors, outputs, 1 vs 2 ranks.
+
+Errors and short commands run in this process (cli_in_process: shellwave.cli.main, output
+captured at the file descriptors); a real subprocess where the process matters: a whole run
+as a user starts it, PETSc options after ``--`` (global to a process), mpiexec, signals."""
 
 import json
 
 import h5py
 import numpy as np
 
-from conftest import run_cli
+from conftest import cli_in_process, run_cli
 
 TINY = ["telegraph-sphere", "--set", "mesh.size=0.3", "--set", "time.t_end=0.3", "--set", "output.every=10"]
 
 
-def test_scenes_and_verify_list():
-    r = run_cli("scenes")
+def test_scenes_and_verify_list(capfd):
+    r = cli_in_process(capfd, "scenes")
     assert r.returncode == 0 and "starfish (default)" in r.stdout and "cube-vertex" in r.stdout
-    r = run_cli("verify", "--list")
+    r = cli_in_process(capfd, "verify", "--list")
     assert r.returncode == 0 and "telegraph-sphere" in r.stdout and "lb-eigen-sphere" in r.stdout
 
 
@@ -25,8 +29,10 @@ def test_run_writes_xdmf_and_summary(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["ranks"] == 1 and s["steps"] == 30 and s["chemistry"]["jacobian_assemblies"] == 1
     assert "laplace-beltrami (reference surface)" in s["active_terms"]
-    for phase in ("mesh", "setup", "chemistry", "output"):
-        assert s["wall_time"][phase] >= 0
+    # the phases are disjoint intervals of the run, each measured: together within the total
+    w = s["wall_time"]
+    phases = [w[p] for p in ("mesh", "setup", "chemistry", "diagnostics", "output")]
+    assert min(phases) > 0 and sum(phases) <= w["total"], w
     with h5py.File(out / "fields.h5") as h:
         groups = list(h["Function"])
         assert set(groups) == {"c", "v"}
@@ -36,7 +42,7 @@ def test_run_writes_xdmf_and_summary(tmp_path):
     assert (out / "arrival.xdmf").exists() and (out / "diagnostics.csv").exists()
 
 
-def test_bad_input_is_one_line_without_traceback(tmp_path):
+def test_bad_input_is_one_line_without_traceback(tmp_path, capfd):
     not_a_mesh = tmp_path / "notes.msh"
     not_a_mesh.write_text("not a mesh\n")
     not_a_mesh.with_suffix(".json").write_text('{"kind": "sphere", "params": {}, "points": {}, "closed": true}')
@@ -58,60 +64,69 @@ def test_bad_input_is_one_line_without_traceback(tmp_path):
                       (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--set", "chemistry.origin=[0, 0, 5]"],
                        "chemistry.origin"),
                       (["run", "telegraph-sphere", "--out", str(not_a_mesh / "x")], "--out"),
-                      (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--out", str(tmp_path / "x"), "--",
-                        "-chem_ksp_type", "nonsense"], "-chem_ksp_type nonsense"),
                       (["run", "telegraph-sphere", "--set", "mesh.size=0.3", "--set", "time.crossings=1", "--set",
                         "time.dt=1e-300"], "time.dt")]:  # found after the mesh: its folder exists by then
-        r = run_cli(*args, "--out", str(tmp_path / "x")) if args[0] == "run" and not {"--", "--out"} & set(args) \
-            else run_cli(*args)
+        r = cli_in_process(capfd, *args, "--out", tmp_path / "x") if args[0] == "run" and "--out" not in args \
+            else cli_in_process(capfd, *args)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
         assert not (tmp_path / "x").exists(), args  # a refused run leaves no (empty) folder behind
 
 
-def test_leapfrog_dt_above_cfl_is_refused(tmp_path):
-    r = run_cli("run", "telegraph-sphere", "--set", "mesh.size=0.1", "--set", "mesh.order=1", "--set", "chemistry.degree=1",
+def test_bad_petsc_option_is_one_line_without_traceback(tmp_path):
+    """A PETSc option PETSc itself refuses (a subprocess: the options database is the process's)."""
+    r = run_cli("run", "telegraph-sphere", "--set", "mesh.size=0.3", "--out", str(tmp_path / "x"), "--",
+                "-chem_ksp_type", "nonsense")
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "-chem_ksp_type nonsense" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_leapfrog_dt_above_cfl_is_refused(tmp_path, capfd):
+    r = cli_in_process(capfd, "run", "telegraph-sphere", "--set", "mesh.size=0.1", "--set", "mesh.order=1", "--set", "chemistry.degree=1",
                 "--set", "chemistry.scheme=leapfrog", "--set", "time.dt=0.2", "--out", str(tmp_path / "lf"))
     assert r.returncode == 3 and "stability bound" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_existing_output_is_not_overwritten(tmp_path):
+def test_existing_output_is_not_overwritten(tmp_path, capfd):
     out = tmp_path / "run"
     out.mkdir()
     (out / "summary.json").write_text("{\"mine\": 1}")
-    r = run_cli("run", *TINY, "--out", str(out))
+    r = cli_in_process(capfd, "run", *TINY, "--out", str(out))
     assert r.returncode == 2 and "not empty" in r.stderr
     assert json.loads((out / "summary.json").read_text()) == {"mine": 1}
 
 
-def test_petsc_options_after_double_dash(tmp_path):
+def test_petsc_options_after_double_dash(tmp_path, capfd):
     out = tmp_path / "be"
     r = run_cli("run", *TINY, "--out", str(out), "--", "-chem_ts_type", "beuler", "-chem_ts_typo", "x")
     assert r.returncode == 0, r.stderr
     # a misspelt option is named; the used one is not
     assert "warning: PETSc option(s) -chem_ts_typo not used" in r.stderr and "-chem_ts_type" not in r.stderr
     cn = tmp_path / "cn"
-    run_cli("run", *TINY, "--out", str(cn))
+    assert cli_in_process(capfd, "run", *TINY, "--out", cn).returncode == 0
     a = json.loads((out / "summary.json").read_text())["diagnostics"]["max_c_final"]
     b = json.loads((cn / "summary.json").read_text())["diagnostics"]["max_c_final"]
     assert abs(a - b) > 1e-4  # backward Euler damps: the option reached the TS
     table = tmp_path / "table"  # the scene's [petsc] table reaches it alike (it was sent as chem_chem_ts_type)
-    r = run_cli("run", *TINY, "--set", "petsc.chem_ts_type=beuler", "--set", "petsc.chem_ts_typo=1", "--out", str(table))
+    r = cli_in_process(capfd, "run", *TINY, "--set", "petsc.chem_ts_type=beuler", "--set", "petsc.chem_ts_typo=1",
+                       "--out", table)
     assert r.returncode == 0, r.stderr
     assert json.loads((table / "summary.json").read_text())["diagnostics"]["max_c_final"] == a
     # and its misspelt key is named too (scene options are in the database only while used)
     assert "the scene's [petsc] option(s) chem_ts_typo not used" in r.stderr and "chem_ts_type" not in r.stderr
 
 
-def test_mesh_command_roundtrip(tmp_path):
+def test_mesh_command_roundtrip(tmp_path, capfd):
     p = tmp_path / "cube.msh"
-    r = run_cli("mesh", "cube", "--size", "0.3", "--order", "1", "--L", "2", "-o", str(p))
+    r = cli_in_process(capfd, "mesh", "cube", "--size", "0.3", "--order", "1", "--L", "2", "-o", str(p))
     assert r.returncode == 0 and p.exists(), r.stderr
-    r = run_cli("mesh", "cube", "--size", "0.3", "-o", str(p))
+    r = cli_in_process(capfd, "mesh", "cube", "--size", "0.3", "-o", str(p))
     assert r.returncode == 2 and "exists" in r.stderr
     out = tmp_path / "run"
-    r = run_cli("run", "telegraph-sphere", "--set", f"mesh.file='{p}'", "--set", "chemistry.origin=vertex", "--set", "time.t_end=0.1",
+    r = cli_in_process(capfd, "run", "telegraph-sphere", "--set", f"mesh.file='{p}'", "--set", "chemistry.origin=vertex", "--set", "time.t_end=0.1",
                 "--set", "chemistry.degree=1", "--out", str(out))
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
@@ -130,7 +145,7 @@ def test_one_and_two_ranks_agree(tmp_path):
         assert abs(res[1]["diagnostics"][key] - res[2]["diagnostics"][key]) < 1e-10
 
 
-def test_coupled_scene_one_and_two_ranks_agree(tmp_path):
+def test_coupled_scene_one_and_two_ranks_agree(tmp_path, capfd):
     """The coupled driver gives the same answer on 1 and 2 ranks (tight shell tolerance, so
     that partition-dependent round-off cannot change the chord iteration counts)."""
     tiny = ["starfish", "--set", "mesh.size=0.3", "--set", "time.crossings=0", "--set", "time.t_end=0.2", "--set", "coupling.start_steps=1",
@@ -145,7 +160,7 @@ def test_coupled_scene_one_and_two_ranks_agree(tmp_path):
     assert res[2][0]["ranks"] == 2
     # --plot on 2 ranks: rank 0 draws; drawing it again is refused (nothing overwritten)
     assert f"figure: {tmp_path / 'np2' / 'overview.png'}" in r.stdout and (tmp_path / "np2" / "overview.png").is_file()
-    r = run_cli("plot", str(tmp_path / "np2"))
+    r = cli_in_process(capfd, "plot", tmp_path / "np2")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "exists; pass --overwrite" in r.stderr
     for key in ("max_c_final", "volume_rel_error_max"):
         assert abs(res[1][0]["diagnostics"][key] - res[2][0]["diagnostics"][key]) < 1e-10, key

@@ -31,16 +31,31 @@ def test_default_folders_are_numbered(shared_tmp, comm):
 
 @pytest.mark.parallel
 def test_field_writer_interpolates_to_geometry_degree_and_refuses_nan(sphere_p2, shared_tmp):
-    V = fem.functionspace(sphere_p2.mesh, ("Lagrange", 1))
+    """A P1 field on the P2 sphere is written at the geometry's degree: one value per geometry
+    node (not per vertex), equal to x at the vertices and to the P1 interpolant (the mean of
+    the edge's ends, off the curved surface) at the edge nodes."""
+    import h5py
+    mesh = sphere_p2.mesh
+    V = fem.functionspace(mesh, ("Lagrange", 1))
     f = fem.Function(V, name="c")
     f.interpolate(lambda x: x[0])
-    w = FieldWriter(shared_tmp / "f.xdmf", sphere_p2.mesh, [f])
+    w = FieldWriter(shared_tmp / "f.xdmf", mesh, [f])
     w.write(0.0)
-    if sphere_p2.mesh.comm.rank == 0:
+    if mesh.comm.rank == 0:
         f.x.array[0] = np.nan
     with pytest.raises(SolverError, match="non-finite"):
         w.write(1.0)
     w.close()
+    mesh.comm.barrier()
+    with h5py.File(shared_tmp / "f.h5", "r") as h:
+        X = h["Mesh/mesh/geometry"][:]
+        assert list(h["Function/c"]) == ["0"]                  # the refused write left nothing
+        c = h["Function/c/0"][:].ravel()
+    nodes, vertices = mesh.geometry.index_map().size_global, mesh.topology.index_map(0).size_global
+    assert len(X) == len(c) == nodes > vertices
+    off = np.abs(c - X[:, 0])
+    assert np.count_nonzero(off < 1e-14) == vertices, (np.count_nonzero(off < 1e-14), vertices)
+    assert 0 < off.max() < 0.25**2  # the P2 geometry's bulge over a chord of length ~ h
 
 
 def test_read_summary_takes_the_last_resumed_part(tmp_path):
