@@ -6,8 +6,11 @@ STAMP  := $(VENV)/.shellwave-installed
 NP     ?= 2
 JOBS   ?= 2
 PYTEST_ARGS ?=
+# markers of the two phases; make test-full runs the slow tests too
+SERIAL_MARKS   ?= not slow
+PARALLEL_MARKS ?= parallel and not slow
 
-.PHONY: setup demo test test-serial test-parallel verify report bench clean
+.PHONY: setup demo test test-full test-serial test-parallel verify report bench clean
 
 setup: $(STAMP)
 
@@ -19,8 +22,13 @@ demo: $(STAMP)
 
 test: test-serial test-parallel
 
+# everything: the slow tests (coupled demos, settling, benchmark levels) as well
+test-full:
+	$(MAKE) test-serial SERIAL_MARKS=
+	$(MAKE) test-parallel PARALLEL_MARKS=parallel
+
 # Tests run coarse meshes: compile the shell forms at -O0 (4x faster JIT, see shellwave/shell.py).
-test-serial test-parallel: export SHELLWAVE_JIT_OPT ?= -O0
+test-serial test-parallel test-full: export SHELLWAVE_JIT_OPT ?= -O0
 
 # The serial tests in JOBS worker processes, a test file on one worker (its module fixtures are
 # built once; tests/conftest.py groups them), each demo on whichever worker is free; the demos'
@@ -29,10 +37,10 @@ test-serial test-parallel: export SHELLWAVE_JIT_OPT ?= -O0
 test-serial: export OPENBLAS_NUM_THREADS ?= 1
 test-serial: export OMP_NUM_THREADS ?= 1
 test-serial: $(STAMP)
-	$(PY) -m pytest -q -n $(JOBS) --dist loadgroup --durations=10 $(PYTEST_ARGS)
+	$(PY) -m pytest -q -n $(JOBS) --dist loadgroup --durations=10 -m "$(SERIAL_MARKS)" $(PYTEST_ARGS)
 
 test-parallel: $(STAMP)
-	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q --durations=10 -m "parallel and not slow" -p no:cacheprovider $(PYTEST_ARGS)
+	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q --durations=10 -m "$(PARALLEL_MARKS)" -p no:cacheprovider $(PYTEST_ARGS)
 
 verify: $(STAMP)
 	$(VENV)/bin/shellwave verify --json results/verify.json

@@ -31,6 +31,36 @@ def sphere_p1():
     return meshes.build("sphere", size=0.15, order=1)
 
 
+# The tiny coupled run (starfish) and the tiny walking run (walking-sphere) of the session:
+# built once, read by several tests (which must not write into their folders).
+TINY_COUPLED = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3",
+                "coupling.start_steps=1"]
+TINY_WALKING = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"]
+
+
+def _shared_dir(tmp_path_factory, comm, name):
+    p = tmp_path_factory.mktemp(name) if comm.rank == 0 else None
+    return Path(comm.bcast(str(p) if p else None, root=0))
+
+
+@pytest.fixture(scope="session")
+def tiny_coupled_run(tmp_path_factory, comm):
+    """(scene, output folder) of a 6-step starfish run at mesh size 0.3 on COMM_WORLD."""
+    from shellwave import scenes
+    from shellwave.coupled_run import run_coupled
+    scene = scenes.load("starfish", TINY_COUPLED)
+    return scene, run_coupled(scene, _shared_dir(tmp_path_factory, comm, "tiny-coupled") / "run", comm=comm)
+
+
+@pytest.fixture(scope="session")
+def tiny_walking_run(tmp_path_factory, comm):
+    """Output folder of a 4-step walking-sphere run at mesh size 9 on COMM_WORLD."""
+    from shellwave import scenes
+    from shellwave.coupled_run import run_coupled
+    return run_coupled(scenes.load("walking-sphere", TINY_WALKING),
+                       _shared_dir(tmp_path_factory, comm, "tiny-walking") / "world", overwrite=True, comm=comm)
+
+
 @pytest.fixture
 def shared_tmp(tmp_path_factory, comm):
     """A temporary folder that is the same on every rank."""
@@ -89,6 +119,10 @@ def run_cli(*args, cwd=None, np=1, timeout=600):
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
+# files that read a session run (tiny_coupled_run) go to the worker of its main user
+GROUP = {"test_plots": "test_coupling"}
+
+
 @pytest.hookimpl(wrapper=True)
 def pytest_collection_modifyitems(config, items):
     """Under `pytest -n N --dist loadgroup` (make test) a test file's tests stay on one worker,
@@ -103,7 +137,7 @@ def pytest_collection_modifyitems(config, items):
     on the id itself after them, where xdist's did not."""
     for item in items:
         if item.path.name != "test_demos.py":
-            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+            item.add_marker(pytest.mark.xdist_group(GROUP.get(item.path.stem, item.path.stem)))
     result = yield
     if getattr(config.option, "loadgroup", False):  # set in xdist workers only
         from _pytest.nodeid import NodeId

@@ -28,13 +28,14 @@ def _summary(out):
 
 
 @pytest.fixture(scope="module")
-def starfish_run(tmp_path_factory, comm):
+def starfish_run(tiny_coupled_run, tmp_path_factory, comm):
+    """The session's tiny starfish run (conftest: TINY here) and a folder for this module's runs."""
+    from conftest import TINY_COUPLED
+    assert TINY_COUPLED == TINY
+    scene, out = tiny_coupled_run
     p = tmp_path_factory.mktemp("cpl") if comm.rank == 0 else None
-    base = comm.bcast(str(p) if p else None, root=0)
     from pathlib import Path
-    scene = scenes.load("starfish", TINY)
-    out = run_coupled(scene, Path(base) / "full", comm=comm)
-    return scene, out, Path(base)
+    return scene, out, Path(comm.bcast(str(p) if p else None, root=0))
 
 
 @pytest.mark.parallel
@@ -49,10 +50,14 @@ def test_run_outputs_and_terms(starfish_run):
     # the volume penalty holds V at V̄ (μ_V = 24 Yh/R⁴) to a fraction of a percent here
     assert 0 < s["diagnostics"]["volume_rel_error_max"] < 5e-3
     assert s["diagnostics"]["rotational_asymmetry_max"] < 0.02 and s["diagnostics"]["axisymmetry_lost"] is None
-    for k in ("loop_chemistry", "loop_shell_residual", "loop_shell_jacobian", "loop_shell_solve", "output"):
-        assert s["wall_time"][k] >= 0
-    # the issue's unit, both readings: with the kept LU, and with a fresh numeric factorisation
     w = s["wall_time"]
+    assert min(w[k] for k in ("loop_chemistry", "loop_shell_residual", "loop_shell_jacobian", "loop_shell_solve",
+                              "output")) > 0, w  # each part measured
+    # mesh, set-up, start and time loop are disjoint intervals of the run (on one rank: the
+    # phases are maxima over ranks, the loop and total rank 0's own)
+    if s["ranks"] == 1:
+        assert 0 < w["mesh"] + w["setup"] + w["start"] + w["loop"] <= w["total"], w
+    # the issue's unit, both readings: with the kept LU, and with a fresh numeric factorisation
     assert 0 < w["shell_residual_plus_lu_solve"] < w["shell_residual_plus_factorise_and_solve"]
     import h5py
     with h5py.File(out / "fields.h5") as h:

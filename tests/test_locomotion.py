@@ -24,7 +24,7 @@ def test_period_and_steps_of_a_known_signal():
     assert period([0.0]) is None and period([0.0, 3.0]) == 3.0
 
 
-TINY = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"]
+from conftest import TINY_WALKING as TINY  # noqa: E402  (the session's tiny walking run)
 
 
 def _run(comm, out):
@@ -33,12 +33,8 @@ def _run(comm, out):
 
 
 @pytest.fixture(scope="module")
-def walking_run(tmp_path_factory):
-    comm = MPI.COMM_WORLD
-    base = tmp_path_factory.mktemp("walk") if comm.rank == 0 else None
-    base = comm.bcast(str(base) if base else None)
-    from pathlib import Path
-    return _run(comm, Path(base) / "world")
+def walking_run(tiny_walking_run):
+    return tiny_walking_run
 
 
 @pytest.mark.parallel
@@ -71,6 +67,7 @@ def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
     assert np.all(np.abs(a - b).max(axis=0) / scale < 1e-5), np.abs(a - b).max(axis=0) / scale
 
 
+@pytest.mark.slow  # a second walking run (make test-full)
 def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
     """The default chord on the ground ("split": the shell's Jacobian kept, the contact and
     friction part refreshed at every iteration) against the kept LU alone ("kept"): the same
@@ -99,6 +96,7 @@ def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
     assert "ground_jacobian_assemblies" not in kept_stats
 
 
+@pytest.mark.slow  # settling (make test-full)
 def test_prism_settles_under_its_weight(tmp_path_factory):
     """At Y = 1 (not the scene's 100) the prism sags far under its weight (ρgL³/D ≈ 1100 at
     L = 57.5): its faces buckle on the way, Newton meets uphill directions (an indefinite Hessian:
@@ -119,6 +117,7 @@ def test_prism_settles_under_its_weight(tmp_path_factory):
     assert np.isfinite(data["stored_energy"]).all() and np.all(data["patch_area"] > 0)
 
 
+@pytest.mark.slow  # settling (make test-full)
 def test_prism_scene_stands_at_its_defaults(tmp_path_factory):
     """The scene's Y = 100 (ρgL³/D = 11): the prism settles and carries its weight
     on the ground, its elements far from crushed (at Y = 1 an end wall's element folds during the

@@ -5,17 +5,16 @@ from pathlib import Path
 import pytest
 
 from shellwave import plots, scenes
-from shellwave.coupled_run import run_coupled
 from shellwave.errors import InputError
 from shellwave.simulation import run
 
-# the coupling tests' tiny starfish (same forms: no extra compile)
-TINY = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3",
-        "coupling.start_steps=1", "output.fields=['c', 'u']"]
-
-
-def test_coupled_run_overview(tmp_path):
-    out = run_coupled(scenes.load("starfish", TINY), tmp_path / "cpl")
+def test_coupled_run_overview(tiny_coupled_run, tmp_path):
+    """On a copy of the session's tiny starfish run (its fields: c and u)."""
+    import shutil
+    scene, run = tiny_coupled_run
+    assert list(scene.output.fields) == ["c", "u"]
+    out = tmp_path / "cpl"
+    shutil.copytree(run, out)
     png, panels = plots.overview(out)
     assert png == Path(out) / "overview.png" and png.stat().st_size > 10_000
     assert panels == ["arrival", "max_c", "kymograph", "shape", "outline"]

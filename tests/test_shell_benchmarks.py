@@ -1,4 +1,5 @@
-"""Koiter shell benchmarks (shellwave.verify.benchmarks): "test" level in make test, "full" slow.
+"""Koiter shell benchmarks (shellwave.verify.benchmarks): the roof's "test" level in make test,
+the other "test" levels and the "full" levels slow (make test-full).
 
 First run of this file compiles four form variants (strip, roof, quarter hemisphere,
 annulus; 2-4 min each cold on 2 cores); later runs load them from the FFCx cache.
@@ -13,13 +14,16 @@ from shellwave.verify import REGISTRY
 from shellwave.verify import benchmarks
 
 
-# "test" levels run in make test, the "full" levels are slow (~15 min serial: make test-full).
+# the "full" levels: ~15 min serial (make test-full)
 CASES = ["shell-strip-roll", "shell-cantilever-moment", "shell-scordelis-lo", "shell-pinched-hemisphere",
          "shell-slit-annulus", "shell-cip-penalty"]
 
 
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", [pytest.param(c, marks=() if c == "shell-scordelis-lo" else pytest.mark.slow)
+                                  for c in CASES])
 def test_benchmark_test_level(name):
+    """Convergence studies (3 meshes each, 4 compiled variants): the roof in make test (its forms
+    are the rank test's below), all of them in make test-full."""
     r = REGISTRY[name].run("test")
     print(r)
     assert r.passed, r
