@@ -136,7 +136,7 @@ def pytest_collection_modifyitems(config, items):
     1386). A wrapper adds the marks before every other implementation and puts the suffix
     on the id itself after them, where xdist's did not."""
     for item in items:
-        if item.path.name != "test_demos.py":
+        if item.path.name != "test_demos.py" and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(GROUP.get(item.path.stem, item.path.stem)))
     result = yield
     if getattr(config.option, "loadgroup", False):  # set in xdist workers only

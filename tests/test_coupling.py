@@ -28,14 +28,24 @@ def _summary(out):
 
 
 @pytest.fixture(scope="module")
-def starfish_run(tiny_coupled_run, tmp_path_factory, comm):
-    """The session's tiny starfish run (conftest: TINY here) and a folder for this module's runs."""
+def work(tmp_path_factory, comm):
+    """(the tiny starfish scene, None, a folder for this module's runs): most tests need no run."""
+    from pathlib import Path
+    p = tmp_path_factory.mktemp("cpl") if comm.rank == 0 else None
+    return scenes.load("starfish", TINY), None, Path(comm.bcast(str(p) if p else None, root=0))
+
+
+@pytest.fixture(scope="module")
+def starfish_run(tiny_coupled_run, work):
+    """The session's tiny starfish run (conftest's TINY_COUPLED is this module's TINY)."""
     from conftest import TINY_COUPLED
     assert TINY_COUPLED == TINY
     scene, out = tiny_coupled_run
-    p = tmp_path_factory.mktemp("cpl") if comm.rank == 0 else None
-    from pathlib import Path
-    return scene, out, Path(comm.bcast(str(p) if p else None, root=0))
+    return scene, out, work[2]
+
+
+# The file's tests in two xdist groups (two workers): the second, runs that share nothing.
+SECOND = pytest.mark.xdist_group("test_coupling-2")
 
 
 @pytest.mark.parallel
@@ -69,11 +79,11 @@ def test_run_outputs_and_terms(starfish_run):
 
 
 @pytest.mark.parallel
-def test_a_run_frees_its_communicators(starfish_run, comm):
+def test_a_run_frees_its_communicators(work, comm):
     """A finished run releases its solvers and their MPI communicators (measured: 29–32 kept
     per run when the PETSc callbacks held the solver, 0 serially and 8 on 2 ranks now)."""
     from conftest import free_communicators
-    _, _, base = starfish_run
+    _, _, base = work
     scene = scenes.load("starfish", TINY + ["time.t_end=0.1"])
     run_coupled(scene, base / "free-0", comm=comm)   # first-use allocations (MPI, PETSc) not counted
     before = free_communicators(comm)
@@ -114,8 +124,8 @@ TIGHT = TINY + ["coupling.shell_rtol=1e-10"]
 
 
 @pytest.fixture(scope="module")
-def tight_run(starfish_run, comm):
-    _, _, base = starfish_run
+def tight_run(work, comm):
+    _, _, base = work
     return run_coupled(scenes.load("starfish", TIGHT), base / "full-tight", comm=comm)
 
 
@@ -127,8 +137,8 @@ def _same_shape_rows(full, part):
 
 
 @pytest.mark.parallel
-def test_resume_equals_uninterrupted(starfish_run, tight_run, comm):
-    _, _, base = starfish_run
+def test_resume_equals_uninterrupted(work, tight_run, comm):
+    _, _, base = work
     full = tight_run
     ck = scenes.load("starfish", TIGHT + ["time.checkpoint_every=2"])
     part = run_coupled(ck, base / "part", comm=comm, stop_after=4)   # "interrupted" after step 4
@@ -142,11 +152,11 @@ def test_resume_equals_uninterrupted(starfish_run, tight_run, comm):
     assert abs(a["diagnostics"]["max_c_final"] - b["diagnostics"]["max_c_final"]) < 1e-12
 
 
-def test_finished_run_is_extended(starfish_run, tight_run, comm):
+def test_finished_run_is_extended(work, tight_run, comm):
     """A finished run keeps a final checkpoint (here 3 steps, checkpoint_every = 2: written at
     the end, not by the period); --resume with a later t_end continues it to the uninterrupted
     longer run. Resuming it unchanged, or changing anything but the end time, is refused."""
-    _, _, base = starfish_run
+    _, _, base = work
     short = run_coupled(scenes.load("starfish", TIGHT + ["time.t_end=0.15", "time.checkpoint_every=2"]),
                         base / "short", comm=comm)
     assert json.loads((short / "checkpoint" / "meta.json").read_text())["step"] == 3
@@ -161,12 +171,13 @@ def test_finished_run_is_extended(starfish_run, tight_run, comm):
     _same_shape_rows(tight_run, short)
 
 
-def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
+@SECOND
+def test_stiff_step_is_cut_or_stops_with_reason(work, comm):
     """Ascidian-strength activation (A_C = 3 at the pulse) in big steps: the driver either
     cuts steps (logged, counted) or stops with SNES's reason and keeps a checkpoint; no NaN.
     Newton capped at 12 iterations: the second full step needs 29 from the last state
     (measured), so it has to be cut (measured: 2 cuts, to dt/4)."""
-    _, _, base = starfish_run
+    _, _, base = work
     scene = scenes.load("starfish", TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.3",
                                             "coupling.max_cuts=3", "coupling.relax_steps=0", "coupling.start_steps=4",
                                             "petsc.shell_snes_max_it=12"])
@@ -180,12 +191,13 @@ def test_stiff_step_is_cut_or_stops_with_reason(starfish_run, comm):
     assert s["shell"]["step_cuts"] >= 1 and np.isfinite(s["diagnostics"]["max_c_final"])
 
 
-def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
+@SECOND
+def test_failed_step_relaxes_instead_of_stopping(work, comm):
     """The same stiff first step with no step cuts allowed. With plain Newton steps (the scene
     asks for them) Newton fails and the overdamped relaxation at the frozen chemistry carries
     the shell to equilibrium (measured: 7 pseudo-steps); with relax_steps = 0 and no cuts it
     would stop. Newton's default backtracking converges on the same step by itself."""
-    _, _, base = starfish_run
+    _, _, base = work
     stiff = TINY + ["shell.A_C=3.0", "shell.A_I=1.6", "time.dt=0.15", "time.t_end=0.15", "coupling.max_cuts=0",
                     "coupling.start_steps=4"]  # as above: a one-step start fails its 30 iterations first
     s = _summary(run_coupled(scenes.load("starfish", stiff + ["petsc.shell_snes_linesearch_type=basic"]),
@@ -198,12 +210,12 @@ def test_failed_step_relaxes_instead_of_stopping(starfish_run, comm):
     assert np.isfinite(s["diagnostics"]["max_c_final"])
 
 
-def test_chord_budget_stops_a_slow_chord(starfish_run, comm):
+def test_chord_budget_stops_a_slow_chord(work, comm):
     """The chord attempt's convergence test: PETSc's tests, plus a stop when the observed rate
     says the tolerance is more than 3 iterations and the refresh limit away."""
     from petsc4py import PETSc
     R = PETSc.SNES.ConvergedReason
-    scene, _, _ = starfish_run
+    scene, _, _ = work
     cs = build_coupled(scene, build_surface(scene, comm))
     snes = cs.shell.snes
     rtol = snes.getTolerances()[0]
@@ -229,11 +241,11 @@ def test_chord_budget_stops_a_slow_chord(starfish_run, comm):
     assert fresh == [R.ITERATING] * 2 + [R.DIVERGED_DTOL]
 
 
-def test_predictor_backoff_after_only_the_last_state_converged(starfish_run, comm, monkeypatch):
+def test_predictor_backoff_after_only_the_last_state_converged(work, comm, monkeypatch):
     """When only Newton from uⁿ converges, the next 1, 2, 4 solves start from uⁿ (no predictor);
     a predicted solve that converges resets the schedule. A stand-in solve converges only from
     uⁿ (every attempt's start recorded), so the schedule itself is what is checked."""
-    scene, _, _ = starfish_run
+    scene, _, _ = work
     cs = build_coupled(scene, build_surface(scene, comm))
     sh = cs.shell
     c = cs.c_geom.x.array.copy()
@@ -281,12 +293,14 @@ def _adaptive(dt, extra=()):
                                            "coupling.shell_rtol=1e-8", "coupling.max_cuts=5", *extra])
 
 
-def test_adaptive_step_controls_the_error(starfish_run, comm):
+@pytest.mark.slow  # 4 runs, the reference in 32 steps: an accuracy study (make test-full)
+@SECOND
+def test_adaptive_step_controls_the_error(work, comm):
     """time.adaptive: the 0.3 time units as one step split into substeps 0.3/2^k by the
     chemistry's error estimate, against fixed steps of 0.3/32 (reference). Measured (max c at
     t = 0.3): tol 1e-2: 12 substeps, error 4.5e-3; tol 1e-3: 23 substeps, 2.9e-4; tol 1e-4:
     all 32 substeps at 0.3/32, equal to the reference to 4e-14; fixed 0.3/8: 4.0e-3."""
-    _, _, base = starfish_run
+    _, _, base = work
     ref = _summary(run_coupled(_adaptive(0.3 / 32), base / "ad-ref", comm=comm))
     fixed = _summary(run_coupled(_adaptive(0.3 / 8), base / "ad-fixed8", comm=comm))
     runs = {tol: _summary(run_coupled(_adaptive(0.3, ["time.adaptive=true", f"time.tol={tol}"]), base / f"ad-{tol}",
@@ -303,11 +317,12 @@ def test_adaptive_step_controls_the_error(starfish_run, comm):
     assert runs[1e-3]["shell"]["min_substep"] == pytest.approx(0.3 / 32)  # started at the finest level
 
 
-def test_adaptive_resume_equals_uninterrupted(starfish_run, comm):
+@SECOND
+def test_adaptive_resume_equals_uninterrupted(work, comm):
     """The controller's history and level go into the checkpoint: a resumed adaptive run takes
     the same substeps as an uninterrupted one (shell_rtol 1e-10 as in the resume test above:
     the resumed run refreshes the shell Jacobian; at 1e-8 the states differed by 3e-11)."""
-    _, _, base = starfish_run
+    _, _, base = work
     extra = ["time.adaptive=true", "time.tol=1e-3", "time.checkpoint_every=1", "output.every=1",
              "coupling.shell_rtol=1e-10"]
     full = run_coupled(_adaptive(0.1, extra), base / "ad-full", comm=comm)
@@ -341,6 +356,7 @@ def _rate_integrals(form: str, comm, nsteps: int = 4) -> tuple[float, list[float
     return cs.model.alpha * scene.time.dt, out
 
 
+@SECOND
 def test_conservative_wave_form_keeps_the_rate_integral(comm):
     """On the moving surface the material form J c_tt drains ∫ c_t dA by ∫ c_t ∂_t(dA) (the ascidian's
     cap turns c < 0 and buckles: README); the conservative form (1/J) ∂_t(J c_t) keeps it, up to
@@ -356,6 +372,7 @@ def test_conservative_wave_form_keeps_the_rate_integral(comm):
     assert np.all(mat[1:] < mat[:-1] * factor - 1e-3 * abs(mat[0])), mat  # drained at every step
 
 
+@SECOND
 def test_conservative_wave_form_is_validated():
     with pytest.raises(InputError, match="coupling.wave_form: 'lagrangian' is not one of"):
         scenes.load("starfish", TINY + ["coupling.wave_form=lagrangian"])
@@ -377,13 +394,13 @@ def _started(scene, comm):
     return cs
 
 
-def test_start_stopped_at_a_limit_point_goes_on_overdamped(starfish_run, comm, monkeypatch, caplog):
+def test_start_stopped_at_a_limit_point_goes_on_overdamped(work, comm, monkeypatch, caplog):
     """Where the start's static continuation stops (measured: the buckling sphere at size 0.075
     at s = 0.94 of its initial pulse), overdamped steps carry the shell to the full initial
     concentration and the static Newton finishes: the same equilibrium as the plain start.
     Stand-in: a continuation that stops at s = 0.5."""
     import shellwave.shell as shell_mod
-    scene, _, _ = starfish_run
+    scene, _, _ = work
     u_ref = _started(scene, comm).shell.u.x.array.copy()
 
     def stopped(shell, apply, **kwargs):
@@ -402,11 +419,11 @@ def test_start_stopped_at_a_limit_point_goes_on_overdamped(starfish_run, comm, m
     assert scale > 1e-3 and diff < 1e-6 * scale, (diff, scale)
 
 
-def test_failed_output_solve_keeps_the_run(starfish_run, comm, monkeypatch, caplog):
+def test_failed_output_solve_keeps_the_run(work, comm, monkeypatch, caplog):
     """Strang's extra solve for the written u (the equilibrium of the written c) may fail where
     the step converged: the output then carries the step's u (logged, counted), the state is
     unchanged, and the run goes on."""
-    scene, _, _ = starfish_run
+    scene, _, _ = work
     cs = build_coupled(scene, build_surface(scene, comm))
     cs.start(steps=1)
     cs.step()
@@ -429,10 +446,10 @@ def test_failed_output_solve_keeps_the_run(starfish_run, comm, monkeypatch, capl
     assert np.all(np.isfinite(cs.shell.u.x.array))
 
 
-def test_output_solve_extrapolates_half_a_step(starfish_run, comm, monkeypatch):
+def test_output_solve_extrapolates_half_a_step(work, comm, monkeypatch):
     """Strang's u is the equilibrium of the midpoint c, half a step behind the written c: the
     output solve starts from u + (u − uⁿ⁻¹)/2 and puts u, uⁿ⁻¹ and the step length back."""
-    scene, _, _ = starfish_run
+    scene, _, _ = work
     cs = build_coupled(scene, build_surface(scene, comm))
     cs.start(steps=1)
     cs.step()
@@ -453,12 +470,13 @@ def test_output_solve_extrapolates_half_a_step(starfish_run, comm, monkeypatch):
     assert np.array_equal(cs.shell.u.x.array, u) and np.array_equal(cs.u_old, u_old) and cs._dt_old == dt_old
 
 
-def test_failure_after_a_converged_step_checkpoints_that_step(starfish_run, comm, monkeypatch):
+@SECOND
+def test_failure_after_a_converged_step_checkpoints_that_step(work, comm, monkeypatch):
     """A failure after step n converged (here at its output) leaves the state at step n: the
     checkpoint says step n at t_n, and the resumed run ends at t_end with the full step count."""
     from contextlib import contextmanager
     from shellwave.coupling import CoupledShell
-    _, _, base = starfish_run
+    _, _, base = work
     scene = scenes.load("starfish", TINY + ["time.checkpoint_every=100"])  # no periodic checkpoint
     real = CoupledShell.synced
 

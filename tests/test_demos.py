@@ -55,7 +55,19 @@ def _faceted(out: Path, np_: int) -> None:
         assert 0 < float(r["p95_spread"]) < 1.0, r
 
 
-CHECKS = {"demo_telegraph_sphere": _telegraph, "demo_walking": _walking, "demo_faceted": _faceted}
+def _buckling(out: Path, np_: int) -> None:
+    """The contracting wave reaches the equator before its rigid twin's (measured -0.46 %: 1.0769
+    vs 1.0818) and a clear azimuthal mode forms (measured: 3 of 9 outputs, m = 6, |c_m| = 4.5e-3 R)."""
+    with open(out / "demo_buckling" / "buckling.csv", newline="") as fh:
+        v = {r["quantity"]: float(r["value"]) for r in csv.DictReader(fh)}
+    assert -0.02 < v["arrival_equator_relative_change"] < 0, v
+    assert abs(v["arrival_equator_coupled"] / v["arrival_equator_rigid"] - 1
+               - v["arrival_equator_relative_change"]) < 1e-9, v
+    assert v["clear_outputs"] >= 1 and v["dominant_mode"] >= 2 and 0 < v["mode_amplitude"] < 0.05, v
+
+
+CHECKS = {"demo_telegraph_sphere": _telegraph, "demo_walking": _walking, "demo_faceted": _faceted,
+          "demo_buckling": _buckling}
 CASES = [(d, n) for d in DEMOS for n in ((1, 2) if d.stem == "demo_telegraph_sphere" else (2,))]
 
 

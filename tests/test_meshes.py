@@ -1,7 +1,8 @@
 """Surface meshes: geometry, orientation, ghosting, I/O and argument checks.
 
 Tests marked ``parallel`` also run under ``mpiexec -n 2``: every rank runs the same
-collectives and assertions; global quantities are allreduced.
+collectives and assertions; global quantities are allreduced. Of the tests run for P1 and P2
+geometry, the P2 one (more nodes per cell across the partition) runs on 2 ranks.
 """
 
 import functools
@@ -135,8 +136,7 @@ def _distance_to_mesh(m: dolfinx.mesh.Mesh, x: np.ndarray) -> float:
     return COMM.allreduce(d, op=MPI.MIN)
 
 
-@pytest.mark.parallel
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, pytest.param(2, marks=pytest.mark.parallel)])
 @pytest.mark.parametrize("kind", meshes.KINDS)
 def test_build_area_and_orientation(kind, order):
     s = _surface(kind, order)
@@ -150,9 +150,8 @@ def test_build_area_and_orientation(kind, order):
     assert _inward_cells(s) == 0
 
 
-@pytest.mark.parallel
 @pytest.mark.parametrize("kind", ["cube", "prism"])
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, pytest.param(2, marks=pytest.mark.parallel)])
 def test_rounded_area_and_orientation(kind, order):
     s = _surface(kind, order, 0.1, rounding=0.1)
     area = meshes.surface_area(s.mesh)
@@ -264,8 +263,7 @@ def test_msh_roundtrip(tmp_path, kind, geometry):
     assert _inward_cells(s) == 0
 
 
-@pytest.mark.parallel
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, pytest.param(2, marks=pytest.mark.parallel)])
 def test_cell_diameter(order):
     s = _surface("sphere", order)
     h = meshes.cell_diameter(s.mesh)
@@ -358,8 +356,7 @@ def _open(kind: str, geometry: dict, size: float | None, order: int) -> meshes.S
     return _surface(kind, order, size, **geometry)
 
 
-@pytest.mark.parallel
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, pytest.param(2, marks=pytest.mark.parallel)])
 @pytest.mark.parametrize("kind, geometry, size", OPEN, ids=OPEN_IDS)
 def test_open_area_edges_orientation(kind, geometry, size, order):
     s = _open(kind, geometry, size, order)
@@ -432,8 +429,7 @@ def _global_node_distance(m: dolfinx.mesh.Mesh, x) -> float:
     return COMM.allreduce(float(d.min()) if len(d) else math.inf, op=MPI.MIN)
 
 
-@pytest.mark.parallel
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, pytest.param(2, marks=pytest.mark.parallel)])
 @pytest.mark.parametrize("kind, geometry, size", OPEN, ids=OPEN_IDS)
 def test_open_named_points_are_nodes(kind, geometry, size, order):
     s = _open(kind, geometry, size, order)
@@ -465,8 +461,7 @@ def _global_vertices(m: dolfinx.mesh.Mesh, verts: np.ndarray) -> set[int]:
     return set().union(*COMM.allgather({int(v) for v in g}))
 
 
-@pytest.mark.parallel
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, pytest.param(2, marks=pytest.mark.parallel)])
 def test_annulus_slit_edges_are_distinct(order):
     s = _surface("annulus", order)
     m = s.mesh
