@@ -66,8 +66,19 @@ def _buckling(out: Path, np_: int) -> None:
     assert v["clear_outputs"] >= 1 and v["dominant_mode"] >= 2 and 0 < v["mode_amplitude"] < 0.05, v
 
 
+def _oocytes(out: Path, np_: int) -> None:
+    """Starfish: the r_H peak travels at the wave speed γ away from the poles (measured 0.982 γ,
+    R² 1.0000 of the linear fit); the volume penalty and the symmetry hold as in test_coupling
+    (measured 3.6e-4 and 9.8e-3)."""
+    rows = _rows(out / "demo_oocytes" / "speeds.csv")
+    assert [r["scene"] for r in rows] == ["starfish"]
+    r = rows[0]
+    assert abs(float(r["peak_speed_mid"]) / float(r["gamma"]) - 1) < 0.05 and float(r["fit_r2"]) > 0.99, r
+    assert 0 < float(r["volume_rel_error_max"]) < 5e-3 and float(r["rotational_asymmetry_max"]) < 0.02, r
+
+
 CHECKS = {"demo_telegraph_sphere": _telegraph, "demo_walking": _walking, "demo_faceted": _faceted,
-          "demo_buckling": _buckling}
+          "demo_buckling": _buckling, "demo_oocytes": _oocytes}
 CASES = [(d, n) for d in DEMOS for n in ((1, 2) if d.stem == "demo_telegraph_sphere" else (2,))]
 
 
