@@ -191,6 +191,7 @@ def test_stiff_step_is_cut_or_stops_with_reason(work, comm):
     assert s["shell"]["step_cuts"] >= 1 and np.isfinite(s["diagnostics"]["max_c_final"])
 
 
+@pytest.mark.slow  # two stiff runs, 6.6 min of the 26 of a cold make test on a loaded day (make test-full)
 @SECOND
 def test_failed_step_relaxes_instead_of_stopping(work, comm):
     """The same stiff first step with no step cuts allowed. With plain Newton steps (the scene
