@@ -31,6 +31,36 @@ def sphere_p1():
     return meshes.build("sphere", size=0.15, order=1)
 
 
+# The tiny coupled run (starfish) and the tiny walking run (walking-sphere) of the session:
+# built once, read by several tests (which must not write into their folders).
+TINY_COUPLED = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3",
+                "coupling.start_steps=1"]
+TINY_WALKING = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"]
+
+
+def _shared_dir(tmp_path_factory, comm, name):
+    p = tmp_path_factory.mktemp(name) if comm.rank == 0 else None
+    return Path(comm.bcast(str(p) if p else None, root=0))
+
+
+@pytest.fixture(scope="session")
+def tiny_coupled_run(tmp_path_factory, comm):
+    """(scene, output folder) of a 6-step starfish run at mesh size 0.3 on COMM_WORLD."""
+    from shellwave.config import scenes
+    from shellwave.driver.coupled import run_coupled
+    scene = scenes.load("starfish", TINY_COUPLED)
+    return scene, run_coupled(scene, _shared_dir(tmp_path_factory, comm, "tiny-coupled") / "run", comm=comm)
+
+
+@pytest.fixture(scope="session")
+def tiny_walking_run(tmp_path_factory, comm):
+    """Output folder of a 4-step walking-sphere run at mesh size 9 on COMM_WORLD."""
+    from shellwave.config import scenes
+    from shellwave.driver.coupled import run_coupled
+    return run_coupled(scenes.load("walking-sphere", TINY_WALKING),
+                       _shared_dir(tmp_path_factory, comm, "tiny-walking") / "world", overwrite=True, comm=comm)
+
+
 @pytest.fixture
 def shared_tmp(tmp_path_factory, comm):
     """A temporary folder that is the same on every rank."""
@@ -65,17 +95,56 @@ def cli_command(*args, np=1) -> tuple[list[str], dict]:
     return cmd, env
 
 
+def cli_in_process(capfd, *args):
+    """`shellwave ARGS` called in this process (``shellwave.cli.main``): exit status, stdout and
+    stderr (file-descriptor level, as a subprocess would show them) in run_cli's shape. For
+    what needs no subprocess: errors found before or while setting up a run, short commands.
+    Not for PETSc options after ``--`` (they would stay in this process's options database)."""
+    from types import SimpleNamespace
+
+    from shellwave import cli
+    assert "--" not in args, "PETSc options stay in the process's database: use run_cli"
+    capfd.readouterr()
+    try:
+        code = cli.main([str(a) for a in args])
+    except SystemExit as e:  # argparse
+        code = e.code if isinstance(e.code, int) else 1
+    out, err = capfd.readouterr()
+    return SimpleNamespace(returncode=code, stdout=out, stderr=err)
+
+
 def run_cli(*args, cwd=None, np=1, timeout=600):
     """Run the shellwave command line in a subprocess (serial tests only)."""
     cmd, env = cli_command(*args, np=np)
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
+# files that read a session run (tiny_coupled_run) go to the worker of its main user
+GROUP = {"test_plots": "test_coupling"}
+
+
+@pytest.hookimpl(wrapper=True)
 def pytest_collection_modifyitems(config, items):
     """Under `pytest -n N --dist loadgroup` (make test) a test file's tests stay on one worker,
     so its module fixtures (compiled shells, runs) are built once; the demos, each its own
-    mpiexec run with no fixture, go to whichever worker is free (one file of them was the
-    serial phase's longest unit)."""
+    mpiexec run with no fixture, go to whichever worker is free.
+
+    Two things kept the groups from working (issue 29): the marks were added after
+    pytest-xdist's worker had read them (its own pytest_collection_modifyitems appends
+    "@group" to the node ids the scheduler groups by), and pytest 9.2 keeps a node's id in
+    `_id`, so xdist 3.8's `item._nodeid = ...` no longer changes it (pytest-xdist issue
+    1386). A wrapper adds the marks before every other implementation and puts the suffix
+    on the id itself after them, where xdist's did not."""
     for item in items:
-        if item.path.name != "test_demos.py":
-            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+        if item.path.name != "test_demos.py" and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(GROUP.get(item.path.stem, item.path.stem)))
+    result = yield
+    if getattr(config.option, "loadgroup", False):  # set in xdist workers only
+        from _pytest.nodeid import NodeId
+        for item in items:
+            names = sorted({str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+                            for m in item.iter_markers("xdist_group")})
+            suffix = "@" + "_".join(names)
+            if names and not item.nodeid.endswith(suffix) and isinstance(getattr(item, "_id", None), NodeId):
+                item._id = NodeId.parse(item.nodeid + suffix)
+    return result

@@ -1,10 +1,10 @@
-"""Koiter shell benchmarks (shellwave.verify.benchmarks): "test" level in make test, "full" slow.
+"""Koiter shell benchmarks (shellwave.verify.benchmarks): the roof's "test" level in make test,
+the other "test" levels and the "full" levels slow (make test-full).
 
 First run of this file compiles five form variants (strip, roof, quarter hemisphere, cylinder octant,
 annulus; 2-4 min each cold on 2 cores); later runs load them from the FFCx cache.
 """
 
-import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -12,15 +12,17 @@ import shellwave  # noqa: F401  (MPI before PETSc)
 from shellwave.verify import REGISTRY
 from shellwave.verify import benchmarks
 
-# "test" levels run in make test (serial and 2 ranks); the "full" levels are slow (~15 min serial).
-pytestmark = pytest.mark.parallel
 
+# the "full" levels: ~15 min serial (make test-full)
 CASES = ["shell-strip-roll", "shell-cantilever-moment", "shell-scordelis-lo", "shell-pinched-hemisphere",
          "shell-pinched-cylinder", "shell-slit-annulus", "shell-cip-penalty"]
 
 
-@pytest.mark.parametrize("name", CASES)
+@pytest.mark.parametrize("name", [pytest.param(c, marks=() if c == "shell-scordelis-lo" else pytest.mark.slow)
+                                  for c in CASES])
 def test_benchmark_test_level(name):
+    """Convergence studies (3 meshes each, 4 compiled variants): the roof in make test (its forms
+    are the rank test's below), all of them in make test-full."""
     r = REGISTRY[name].run("test")
     print(r)
     assert r.passed, r
@@ -34,8 +36,11 @@ def test_benchmark_full_level(name):
     assert r.passed, r
 
 
+@pytest.mark.parallel
 def test_scordelis_lo_same_on_one_and_all_ranks():
     """The midside deflection on COMM_WORLD equals a serial (COMM_SELF) solve on every rank."""
+    if MPI.COMM_WORLD.size == 1:
+        pytest.skip("compares a distributed run with a serial one: the 2-rank session")
     world = benchmarks._roof(2.5)["w_midside"]
     serial = benchmarks._roof(2.5, comm=MPI.COMM_SELF)["w_midside"]
     # every rank got the same world value, and it matches the serial one
