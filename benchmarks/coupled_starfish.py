@@ -42,7 +42,7 @@ def residual_plus_solve(cs, comm) -> tuple[float, float]:
         for _ in range(3):
             comm.barrier()
             t0 = time.perf_counter()
-            sh._residual_impl(x, b)
+            sh.assemble_residual(x, b)
             if refactorise:
                 sh.A.assemble()  # a new matrix state: setUp factorises again (numeric)
                 pc.setUp()

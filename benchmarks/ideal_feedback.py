@@ -20,7 +20,7 @@ the rigid sphere (equal to `shellwave run fhn-sphere` with the same settings). S
     python benchmarks/ideal_feedback.py --periods [--A-C 0 0.1 0.2]
 
 The period, which the origin's local limit cycle sets, in the same ideal limit: the FHN ODE
-(no diffusion) in the material form (MODEL.md: J does not enter, so A_C cannot change it) and
+(no diffusion) in the material form (docs/model.md: J does not enter, so A_C cannot change it) and
 in the conservative form (coupling.wave_form = "conservative", amounts per area:
 ∂_t(J c) = J (f(c) − w) with J = e^{−A_C c}, i.e. c_t = (f(c) − w)/(1 − A_C c), and w carried
 too or not), from the last three upward crossings of c = 0.5 over t ≤ 6000.
@@ -43,7 +43,7 @@ from shellwave.driver.build import build_surface
 from shellwave.solvers.timestepping import IMEXBDF2
 from walking_feedback import fit_speed, polar_distance   # benchmarks/: the same fit
 
-GAMMA, NU, KAPPA, EPS = 0.2, -0.01, 1e-4, 0.005   # MODEL.md §2
+GAMMA, NU, KAPPA, EPS = 0.2, -0.01, 1e-4, 0.005   # docs/model.md §2
 SIGMA, T_END, WINDOW = 5.0, 200.0, (15.0, 30.0)
 
 

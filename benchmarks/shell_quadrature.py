@@ -2,7 +2,7 @@
 
     python benchmarks/shell_quadrature.py [--degrees 2 3 4 6] [--size 1.0]
 
-Scordelis–Lo roof (linear, MODEL.md §4; reference 0.3006) and the incompatible sphere
+Scordelis–Lo roof (linear, docs/model.md §4; reference 0.3006) and the incompatible sphere
 (closed-form radius, shellwave.verify.shells) per quadrature degree: the answer, its change
 against the highest degree, and the residual / Jacobian assembly times (JIT excluded).
 Each degree is a separate form compile (~1 min each, cached afterwards).
@@ -28,11 +28,11 @@ def _timed_assembly(sh, reps=5):
     fem_petsc.assign(sh.u, sh.x)
     t0 = time.perf_counter()
     for _ in range(reps):
-        sh._residual_impl(sh.x, sh.b)
+        sh.assemble_residual(sh.x, sh.b)
     tr = (time.perf_counter() - t0) / reps
     t0 = time.perf_counter()
     for _ in range(reps):
-        sh._jacobian_impl(sh.x)
+        sh.assemble_jacobian(sh.x)
     return tr, (time.perf_counter() - t0) / reps
 
 

@@ -12,7 +12,7 @@
 # A narrow Gaussian pulse leaves the north pole of the unit sphere with the outgoing
 # velocity c_t = -γ ∂_s c, expands into a ring, crosses the equator and refocuses at the
 # south pole at t = πR/γ. The axisymmetric solution is a Legendre series whose modes are
-# damped oscillators (MODEL.md §4), so we can compare every node with the exact answer.
+# damped oscillators (docs/model.md §4), so we can compare every node with the exact answer.
 #
 # Run it (serial or in parallel):
 #

@@ -113,14 +113,14 @@ def test_split_ground_jacobian_after_a_rigid_shift(plate):
                                                           gravity=(ground.rho, ground.g, -ground.n)),
                      bcs=lambda V: pin_points(V, [(key[1], (0, 1))]))
     h = mat.h
-    sh._jacobian_impl(sh.x)
+    sh.assemble_jacobian(sh.x)
     J1 = sh.A.copy()
     shift = np.array([ground.eps(h), 0.0, -2 * h / ground.stiffness])
     sh.u.x.array[:] = (sh.u.x.array.reshape(-1, 3) + shift).ravel()
     fem.petsc.assign(sh.u, sh.x)
     sh._ground_update(sh.x)
     split = sh.A.copy()
-    sh._jacobian_impl(sh.x)
+    sh.assemble_jacobian(sh.x)
     full = sh.A.copy()
     change = J1.copy()
     change.axpy(-1.0, full)

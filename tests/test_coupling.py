@@ -95,7 +95,7 @@ def test_scene_leaves_out_unused_terms(comm):
     scene = scenes.load("starfish", TINY + ["coupling.mode=insensitive", "shell.mu_V=0"])
     cs = build_coupled(scene, build_surface(scene, comm))
     assert cs.chem.displacement is None and not cs.chem.g.deformed
-    assert cs.shell._vol is None and "volume penalty" not in cs.shell.terms
+    assert not cs.shell.has_volume and "volume penalty" not in cs.shell.terms
     assert cs.shell.u_prev is not None  # viscosity > 0 in the scene: the viscous term is built
 
 

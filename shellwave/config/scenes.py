@@ -173,7 +173,7 @@ class CouplingSection(Section):
                                      "contact and friction part at every iteration (re-factorised); 'kept' "
                                      "chords keep the whole LU")
     wave_form: str = _spec("material", choices=("material", "conservative"),
-                           doc="sensitive mode: 'material' time derivatives at fixed material points (MODEL.md "
+                           doc="sensitive mode: 'material' time derivatives at fixed material points (docs/model.md "
                                "as written); 'conservative' of the amounts per area: (1/J) ∂_t(J c_t) (telegraph: "
                                "∫ c_t dA does not drain where the surface contracts), (1/J) ∂_t(J c) and "
                                "(1/J) ∂_t(J w) (FHN: a contracting surface concentrates c and w)")
@@ -448,7 +448,7 @@ BUILTIN["starfish"] = _scene(
     coupling={"start_steps": 1})
 BUILTIN["ascidian"] = _scene(
     "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
-    "h/R = 0.05), one crossing; in MODEL.md's material form the shell buckles off axis at t ≈ 1.1 and "
+    "h/R = 0.05), one crossing; in docs/model.md's material form the shell buckles off axis at t ≈ 1.1 and "
     "the run stops at t ≈ 2.2 where elements fold (README 'Coupled runs'); coupling.mode=insensitive "
     "runs the crossing", _OOCYTE,
     shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0, "viscosity": 1e-3})

@@ -1,4 +1,4 @@
-"""Chemo-mechanical coupling by operator splitting (MODEL.md §1.5).
+"""Chemo-mechanical coupling by operator splitting (docs/model.md §1.5).
 
 One coupled step of length Δt:
 
@@ -91,7 +91,7 @@ class CouplingOptions:
     shell_rtol: float = 1e-3   # its error stays far below the time step's (docs/notes-coupling.md)
     shell_atol: float = 1e-12
     adaptive_tol: float | None = None  # if set: substeps <= dt chosen by the chemistry's local error
-    # "material": the time derivatives at fixed material points (MODEL.md §1.4 as written);
+    # "material": the time derivatives at fixed material points (docs/model.md §1.4 as written);
     # "conservative": of the amounts per area, (1/J) ∂_t(J c_t) (telegraph) or (1/J) ∂_t(J c),
     # (1/J) ∂_t(J w) (FHN), so a moving surface does not drain or create them
     wave_form: str = "material"
@@ -375,7 +375,7 @@ class CoupledShell:
                     self._predict_backoff = 0
                 return its
             if how == "chord" and self._chord_slow is not None:
-                sh._assign(sh.x)  # where it stopped: converging, only slowly
+                sh.assign(sh.x)  # where it stopped: converging, only slowly
                 u_chord, f0 = sh.u.x.array.copy(), self._chord_f[0]
             sh.u.x.array[:] = u_try
             if self._chord_slow is not None:
@@ -403,7 +403,7 @@ class CoupledShell:
 
         Pseudo-steps, each anchored at the last state (viscous and friction terms), with η raised
         ×4 until a step converges and lowered ×4 after easy ones; done when a step converges at
-        the scene's η. The shell's relaxation time is far below the wave's (MODEL.md §1.5), so the
+        the scene's η. The shell's relaxation time is far below the wave's (docs/model.md §1.5), so the
         chemistry waits. Returns (Newton iterations spent, "") or (-1, why) with the state put back."""
         sh = self.shell
         eta0, m, total = float(sh.eta.value), 4.0, 0

@@ -158,7 +158,7 @@ def save_checkpoint(outdir: Path, cs: CoupledShell, arrival: ArrivalTimes, meta:
     snap = cs.snapshot()
     arrays = {"c": snap["chem"]["c"], "second": snap["chem"]["second"], "u": snap["u"], "u_old": snap["u_old"],
               "arr_crossing": arrival.crossing, "arr_peak": arrival.peak, "arr_peak_value": arrival.peak_value,
-              "arr_t": np.array(arrival._t), "arr_c": np.array(arrival._c)}
+              "arr_t": np.array(arrival.history[0]), "arr_c": np.array(arrival.history[1])}
     if snap["c_old"] is not None:
         arrays["c_old"] = snap["c_old"]
     if "u_prev" in snap:
@@ -207,7 +207,7 @@ def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data
         cs.controller.set_state({"times": times, "states": [data[f"ctl_{i}"] for i in range(len(times))]})
         cs.level = int(st["level"])
     arrival.crossing[:], arrival.peak[:], arrival.peak_value[:] = data["arr_crossing"], data["arr_peak"], data["arr_peak_value"]
-    arrival._t, arrival._c = list(data["arr_t"]), list(data["arr_c"])
+    arrival.set_history(list(data["arr_t"]), list(data["arr_c"]))
     for k, v in meta["stats"].items():
         cs.stats[k] = v
 
@@ -337,7 +337,7 @@ def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, re
                 writer.write(t)
             X, x = shape.owned_nodes(cs.shell.V, cs.shell.u)
             umax = comm.allreduce(float(np.abs(cs.shell.u.x.array).max(initial=0.0)), op=MPI.MAX)
-            vol = cs.shell.volume() / cs.shell.V_bar - 1.0 if cs.shell._vol is not None else float("nan")
+            vol = cs.shell.volume() / cs.shell.V_bar - 1.0 if cs.shell.has_volume else float("nan")
             cen = shape.centroid(x, comm)
             prof = shape.axisymmetric_profile(X, x, p0, nbins=nbins, comm=comm, centre_ref=centre_ref) if closed else None
             spread = float(np.nanmax(prof["r_spread"])) if prof is not None else float("nan")

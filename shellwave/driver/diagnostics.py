@@ -55,6 +55,15 @@ class ArrivalTimes:
         self._t = (self._t + [t])[-2:]
         self._c = (self._c + [c])[-2:]
 
+    @property
+    def history(self) -> tuple[list[float], list[np.ndarray]]:
+        """The last two (t, c) samples the next update interpolates with (for a checkpoint)."""
+        return list(self._t), [c.copy() for c in self._c]
+
+    def set_history(self, t: list[float], c: list[np.ndarray]) -> None:
+        """Restore what :attr:`history` returned (a resumed run continues the same interpolation)."""
+        self._t, self._c = list(t), [np.asarray(ci, float).copy() for ci in c]
+
     def as_functions(self) -> tuple[fem.Function, fem.Function]:
         """Crossing and peak times as Functions (NaN-free: never-reached nodes get -1)."""
         out = []

@@ -31,7 +31,7 @@ def prism_polyhedron(a: float, length: float) -> tuple[np.ndarray, list[list[int
     return vertices, faces
 
 
-def _polyhedron_data(vertices: np.ndarray, faces: list[list[int]]) -> dict:
+def polyhedron_data(vertices: np.ndarray, faces: list[list[int]]) -> dict:
     """Outward-oriented faces with per-edge frames and the edge adjacency.
 
     Faces are re-ordered counter-clockwise about their outward normal (the vertex
@@ -144,7 +144,7 @@ def polyhedron_geodesic(vertices: np.ndarray, faces: list[list[int]], source: np
     faces: planar convex polygons (vertex indices, any orientation) of a closed
     convex polyhedron; source (3,), targets (m,3) on the surface (1e-9 relative).
     """
-    poly = _polyhedron_data(vertices, faces)
+    poly = polyhedron_data(vertices, faces)
     X = np.atleast_2d(np.asarray(targets, dtype=float))
     S0 = np.asarray(source, dtype=float)
     tol = 1e-9 * poly["scale"]

@@ -1,4 +1,4 @@
-"""A flat rigid ground: smoothed penalty contact and regularised Coulomb friction (MODEL.md §1.6).
+"""A flat rigid ground: smoothed penalty contact and regularised Coulomb friction (docs/model.md §1.6).
 
 The ground is the plane n·x = z₀ (n its unit normal, pointing to the side the shell is on).
 With the penetration d = z₀ − n·(X + u) of a material point, all per *reference* area:

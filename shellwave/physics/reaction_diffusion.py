@@ -72,7 +72,7 @@ def weak_form(model: Model, g: Metric, y, ydot, tests, dx, dx_reaction, k: dict)
 
 def gaussian_pulse(distance: Callable[[np.ndarray], np.ndarray], *, sigma: float, C0: float = 1.0,
                    gamma: float | None = None) -> tuple[Callable, Callable | None]:
-    """Initial data of MODEL.md §1.4 from a distance function s(x) to the origin.
+    """Initial data of docs/model.md §1.4 from a distance function s(x) to the origin.
 
     c(x,0) = C0 exp(-s²/2σ²); for the telegraph equation the outgoing velocity
     c_t(x,0) = -γ ∂_s c = γ (s/σ²) c(x,0), which keeps c ≥ 0 as the ring expands.

@@ -1,4 +1,4 @@
-"""Geometrically nonlinear Koiter shell with C0 interior-penalty bending (MODEL.md §1.1–1.3).
+"""Geometrically nonlinear Koiter shell with C0 interior-penalty bending (docs/model.md §1.1–1.3).
 
 Energy per reference area, traces with the rest metric ā:
 
@@ -55,6 +55,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from shellwave.config.scenes import check_value
 from shellwave.errors import InputError, SolverError
 from shellwave.geometry.meshes import cell_diameter
 from shellwave.physics.surface import reference_normal
@@ -95,12 +96,8 @@ class Material:
     nu: float = 0.33
 
     def __post_init__(self):
-        if not self.Y > 0:
-            raise InputError(f"shell.Y: {self.Y} must be > 0")
-        if not self.h > 0:
-            raise InputError(f"shell.h: {self.h} must be > 0")
-        if not -1.0 < self.nu < 0.5:
-            raise InputError(f"shell.nu: {self.nu} out of range; must be in (-1, 0.5)")
+        for key in ("Y", "h", "nu"):  # the scene schema's ranges
+            check_value(f"shell.{key}", getattr(self, key))
 
 
 @dataclass
@@ -355,6 +352,11 @@ class KoiterShell:
         self._g = fem_petsc.create_vector(self.V)
         self.terms.append("volume penalty")
 
+    @property
+    def has_volume(self) -> bool:
+        """Whether the volume penalty is built (μ_V > 0)."""
+        return self._vol is not None
+
     def volume(self) -> float:
         return self.mesh.comm.allreduce(fem.assemble_scalar(self._vol))
 
@@ -439,21 +441,23 @@ class KoiterShell:
             self.negative_curvature_steps += 1
 
     def _objective(self, snes, x):
-        self._assign(x)
+        self.assign(x)
         return self.energy_value()
 
-    def _assign(self, x):
+    def assign(self, x):
+        """u ← the PETSc vector x (ghosts updated)."""
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         fem_petsc.assign(x, self.u)
 
     def _residual(self, snes, x, b):
         t0 = time.perf_counter()
-        self._residual_impl(x, b)
+        self.assemble_residual(x, b)
         self.timings["residual"] += time.perf_counter() - t0
         self.counts["residual"] += 1
 
-    def _residual_impl(self, x, b):
-        self._assign(x)
+    def assemble_residual(self, x, b):
+        """b ← the residual at x (volume penalty, point loads and BCs included)."""
+        self.assign(x)
         with b.localForm() as bl:
             bl.set(0.0)
         fem_petsc.assemble_vector(b, self._R)
@@ -496,12 +500,13 @@ class KoiterShell:
             return  # unchanged matrix state: the PC keeps its factorisation (a chord step)
         self._jacobian_stale = False
         t0 = time.perf_counter()
-        self._jacobian_impl(x)
+        self.assemble_jacobian(x)
         self.timings["jacobian"] += time.perf_counter() - t0
         self.counts["jacobian"] += 1
 
-    def _jacobian_impl(self, x):
-        self._assign(x)
+    def assemble_jacobian(self, x):
+        """A ← the Jacobian at x (the volume penalty's sparse part and low-rank factor included)."""
+        self.assign(x)
         self.A.zeroEntries()
         fem_petsc.assemble_matrix(self.A, self._J, self.bcs)
         if self._vol is not None:
@@ -539,7 +544,7 @@ class KoiterShell:
 
     def _ground_update(self, x):
         """A = the kept shell part + the ground's part at x."""
-        self._assign(x)
+        self.assign(x)
         self._A_body.copy(self.A, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
         self._add_ground(self.A, 1.0)
 
@@ -561,7 +566,7 @@ class KoiterShell:
                 raise SolverError(f"shell SNES failed after {its} iterations: "
                                   f"{reason_name(PETSc.SNES.ConvergedReason, reason)}")
             return -1
-        self._assign(self.x)
+        self.assign(self.x)
         self.u.x.scatter_forward()
         return its
 

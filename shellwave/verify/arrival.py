@@ -1,7 +1,7 @@
-"""Wave arrival on the sharp cube and prism against the exact geodesic distance (MODEL.md §3, §4).
+"""Wave arrival on the sharp cube and prism against the exact geodesic distance (docs/model.md §3, §4).
 
 A telegraph pulse (γ = 1, α = 0.001) is launched from a named point p0 (face centre, edge
-midpoint, vertex) with MODEL.md's outgoing data c = exp(-s²/2σ²), c_t = -γ ∂_s c, s the exact
+midpoint, vertex) with docs/model.md's outgoing data c = exp(-s²/2σ²), c_t = -γ ∂_s c, s the exact
 geodesic distance (unfolding); every node records the time of its first local maximum of c
 above 0.02 (diagnostics.ArrivalTimes, parabolic interpolation). The Eikonal prediction is
 T = d(p0, x)/γ. Cases "arrival-cube" and "arrival-prism" (L = 1: cube side, prism a = length = 1).
@@ -69,7 +69,7 @@ width ±0.1 of that, the arrival is fitted by Σ a_m cos mφ + b_m sin mφ (m <=
 |c_m| = √(a_m² + b_m²) recorded (details[origin]["refocusing"]["sigma=…"]["rings"]) for the
 peak time, the threshold-crossing time and the exact Eikonal d/γ (the σ → 0 limit).
 
-The dominant modes are the 3-fold and 5-fold imprints of MODEL.md Fig. 2 (table in
+The dominant modes are the 3-fold and 5-fold imprints of docs/model.md Fig. 2 (table in
 docs/notes-verification.md). The peak time does NOT reproduce them near the antipode: there
 several rays arrive within a few σ and the merged maximum is late over whole angular sectors,
 so its modes are off by factors that do not shrink with σ. The first threshold crossing is not
@@ -160,7 +160,7 @@ class _Polyhedron:
 
     def __init__(self, vertices, faces):
         # same oriented faces, edge frames and adjacency as the unfolding reference
-        d = polyhedra._polyhedron_data(vertices, faces)
+        d = polyhedra.polyhedron_data(vertices, faces)
         V = d["V"]
         self.V, self.faces, self.n, self.edges, self.nbr = V, d["faces"], d["n"], d["edges"], d["nbr"]
         self.scale = float(np.ptp(V, axis=0).max())

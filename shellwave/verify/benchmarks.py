@@ -1,4 +1,4 @@
-"""Koiter shell benchmarks with exact or published references (MODEL.md §1.1, §4).
+"""Koiter shell benchmarks with exact or published references (docs/model.md §1.1, §4).
 
 Cases (all collective; point values are allreduced, so every rank returns the same result):
 

@@ -1,4 +1,4 @@
-"""Travelling fronts and pulses on a cylinder against 1D references (MODEL.md §4).
+"""Travelling fronts and pulses on a cylinder against 1D references (docs/model.md §4).
 
 On the lateral cylinder (axis z, no caps, zero-flux ends) a solution that depends on z
 only is a solution of the 1D cable equation, so straight fronts and rings travelling

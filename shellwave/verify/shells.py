@@ -1,4 +1,4 @@
-"""Koiter shell verification: exact sphere solutions (MODEL.md §1.2, §4).
+"""Koiter shell verification: exact sphere solutions (docs/model.md §1.2, §4).
 
 Closed spheres are free shells: the six rigid modes are removed by a statically
 determinate pin set (north pole: u = 0; south pole: u_x = u_y = 0; (R,0,0): u_y = 0),

@@ -1,4 +1,4 @@
-"""Telegraph equation on the sphere against the Legendre-series reference (MODEL.md §4).
+"""Telegraph equation on the sphere against the Legendre-series reference (docs/model.md §4).
 
 An axisymmetric pulse from the north pole expands, crosses the equator and refocuses at
 the antipode at t = πR/γ. The reference (shellwave.verify.references.telegraph_sphere) is exact to
