@@ -15,7 +15,8 @@ from scipy.optimize import brentq
 
 from shellwave.physics.contact import Ground, resting_height
 from shellwave.errors import InputError
-from shellwave.solvers.shell import KoiterShell, Material, ShellOptions
+from shellwave.physics.koiter import Material
+from shellwave.solvers.shell import KoiterShell, ShellOptions
 
 
 ETA = 1e-3  # η/Δt of the viscous increment

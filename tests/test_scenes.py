@@ -176,7 +176,7 @@ def test_objects_refuse_what_the_scene_refuses(key, value, sphere_p1):
         if section == "ground":
             Ground(**{name: value})
         elif section == "shell":
-            from shellwave.solvers.shell import Material
+            from shellwave.physics.koiter import Material
             Material(**{"Y": 1.0, "h": 0.1, name: value})
         else:
             SurfaceChemistry(sphere_p1.mesh, Telegraph(), **({"dt": value} if name == "dt" else {"dt": 0.1, name: value}))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from shellwave.errors import InputError, SolverError
-from shellwave.solvers.shell import Material
+from shellwave.physics.koiter import Material
 from shellwave.verify import load_all
 from shellwave.verify.shells import incompatible_sphere_radius
 
@@ -171,7 +171,7 @@ def test_hinge_angle_is_the_fold_angle_of_sharp_edges(kind, exact):
     from mpi4py import MPI
 
     from shellwave.geometry import meshes
-    from shellwave.solvers.shell import hinge_angle, kinematics
+    from shellwave.physics.koiter import hinge_angle, kinematics
 
     mesh = meshes.build(kind, size=0.25, order=1).mesh
     theta = hinge_angle(kinematics(mesh), ufl.FacetNormal(mesh))

@@ -22,7 +22,8 @@ from dolfinx import fem
 
 import shellwave  # noqa: F401  (MPI before PETSc)
 from shellwave.geometry import meshes
-from shellwave.solvers.shell import Activation, KoiterShell, Material, ShellOptions
+from shellwave.physics.koiter import Activation, Material
+from shellwave.solvers.shell import KoiterShell, ShellOptions
 
 EX, EY, EZ = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 # geometry, mesh size, material, symmetry edges (plane normals), clamped edge

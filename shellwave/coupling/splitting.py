@@ -57,7 +57,8 @@ from petsc4py import PETSc
 
 from shellwave.solvers.chemistry import SurfaceChemistry
 from shellwave.errors import InputError, SolverError
-from shellwave.solvers.shell import Activation, KoiterShell, Material, ShellOptions
+from shellwave.physics.koiter import Activation, Material
+from shellwave.solvers.shell import KoiterShell, ShellOptions
 from shellwave.solvers.timestepping import StepController
 from shellwave.solvers.petsc import reason_name
 

@@ -55,7 +55,9 @@ from shellwave.errors import InputError, Interrupted, SolverError
 from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
 from shellwave.driver.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.config.scenes import Scene, step_count
-from shellwave.solvers.shell import Material, ShellOptions, pin_points, rigid_pins
+from shellwave.physics.volume import penalty_unit, viscosity_unit
+from shellwave.physics.koiter import Material
+from shellwave.solvers.shell import ShellOptions, pin_points, rigid_pins
 from shellwave.driver.build import Phases, cell_size, build_model, build_surface, end_time, released_solvers
 
 log = logging.getLogger("shellwave")
@@ -84,8 +86,8 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
             raise InputError("shell.pins: 'none' leaves the rigid modes free; set shell.viscosity > 0")
         bcs = ()
     opts = ShellOptions(degree=sh.degree, beta=sh.beta, quadrature_degree=sh.quadrature_degree,
-                        volume_penalty=sh.mu_V * mat.Y * mat.h / ell**4,
-                        viscosity=sh.viscosity * mat.Y * mat.h / ell**2, ground=ground,
+                        volume_penalty=sh.mu_V * penalty_unit(mat.Y, mat.h, ell),
+                        viscosity=sh.viscosity * viscosity_unit(mat.Y, mat.h, ell), ground=ground,
                         split_ground_jacobian=cp.ground_jacobian == "split",
                         gravity=None if ground is None else (ground.rho, ground.g, tuple(-ground.n)),
                         petsc_options={k[len("shell_"):]: v for k, v in scene.petsc.items() if k.startswith("shell_")})

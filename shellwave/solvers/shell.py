@@ -1,43 +1,19 @@
-"""Geometrically nonlinear Koiter shell with C0 interior-penalty bending (docs/model.md §1.1–1.3).
+"""The shell's solver: a Koiter energy (shellwave.physics.koiter, with the optional loads,
+volume penalty, contact and viscous terms a scene asks for and no others) compiled once into
+residual and Jacobian (``ufl.derivative``), solved by PETSc SNES under the prefix ``shell_``.
 
-Energy per reference area, traces with the rest metric ā:
-
-    W = Yh/(8(1-ν²)) [(1-ν) tr(S²) + ν (tr S)²] λ_a  +  D/2 [(1-ν) tr(K²) + ν (tr K)²] λ_a
-    S = ā⁻¹(a - ā),   K = ā⁻¹(b - b̄),   D = Yh³/(12(1-ν²)),   λ_a = dω̄/dω₀
-
-in the ambient 3x3 frame of the reference mesh: F = P0 + grad u, a = FᵀF, deformed normal
-N = (F t0)×(F t1)/|…| (t_i the columns of the geometry Jacobian), b = -Fᵀ grad N, computed
-as b_ji = N_l ∂_i F_lj (exact: N·F e_j = 0 pointwise; the same values as the grad-N form,
-about twice as cheap to compile, docs/notes-shell.md). The rest
-state is chemically activated: ā = exp(-A_C c) ā₀, b̄ = (1 - A_I c) b̄₀ with ā₀, b̄₀ the same
-expressions at u = 0, so the undeformed mesh has exactly zero energy and residual.
-
-Lagrange elements are only C0, so the curvature is elementwise and the missing C1
-continuity is restored on interior edges (C0 interior penalty, as for the biharmonic):
-
-    -∫_E {μ·M·μ} (θ - θ̄) ds + β D/(2 h_E) ∫_E (θ - θ̄)² ds,   θ = {|Fμ|} atan2(½[N⁺·t⁻ + N⁻·t⁺], N⁺·N⁻)
-
-θ is the hinge angle between neighbouring cells (μ the in-surface conormal), θ̄ its rest
-value (times the same chemical factor as b̄), M = ∂W_B/∂b the bending moment. Dropping the
-consistency term leaves an O(1) inconsistency (the error stops converging).
-
-Optional terms are built only when asked for: volume penalty μ_V (V - V̄)² (closed
-shells), gravity, a viscous increment η/(2Δt)‖u - uⁿ‖², point/line/surface loads,
-clamped and symmetry edges (weak rotation conditions of the same CIP form), a prescribed
-rest curvature and edge moments:
+The volume penalty μ_V (V − V̄)² (shellwave.physics.volume) is global: its Jacobian is the sparse
+part plus the rank-one 2μ_V ∇V ∇Vᵀ, applied exactly by a Sherman–Morrison update of the LU
+(``_ShermanMorrison``). With a ground, the contact and friction part of the Jacobian may be a
+form of its own (``split_ground``), so a chord can keep the shell's part and refresh that one.
 
 * ``ShellOptions.rest_curvature`` κ̄ (a UFL 3x3 tensor in the same ambient frame as b):
-  b̄ = (1 - A_I c) b̄₀ + P0 κ̄ P0. The hinge rest angle θ̄ is left as it is: it measures the
-  kinks of the faceted rest mesh, and the stress-free surface of a smooth κ̄ has none
-  (e.g. a flat strip with κ̄ = k e_x⊗e_x: θ̄ = 0, its stress-free shape is a C¹ cylinder of
-  radius 1/k bending towards +n0). Put Constants in κ̄ to change it without a recompile.
+  b̄ = (1 - A_I c) b̄₀ + P0 κ̄ P0 (shellwave.physics.koiter). Put Constants in κ̄ to change it
+  without a recompile.
 * ``edge_moments`` = [(facet_tags, tag, m, axis)]: a conservative moment m (per reference
-  length, times ``load_factor``) about the fixed unit vector ``axis`` (right-hand rule) on
-  a boundary edge, potential -m ∫_E φ ds with φ the rotation of the deformed normal about
-  the axis, φ = atan2((N_r × N)·axis, N_r·N). N_r is the normal of the state at the start
-  of each ``solve()`` (so φ is exact over large rotations as long as one solve turns the
-  edge by less than π: load-step large rotations); ``energy_value()`` counts the moment
-  work from that state.
+  length, times ``load_factor``) about ``axis`` (shellwave.physics.loads.edge_moment). The
+  rotation is measured from the state at the start of each ``solve()``, so load-step large
+  rotations; ``energy_value()`` counts the moment work from that state.
 """
 
 from __future__ import annotations
@@ -55,10 +31,11 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from shellwave.config.scenes import check_value
 from shellwave.errors import InputError, SolverError
-from shellwave.geometry.meshes import cell_diameter
-from shellwave.physics.surface import reference_normal
+from shellwave.physics import loads
+from shellwave.physics.koiter import (Activation, Material, ShellConstants,
+                                      kinematics, koiter_energy)
+from shellwave.physics.volume import enclosed_volume
 from shellwave.solvers.petsc import reason_name, scoped_options, set_from_options, weak_callback
 
 
@@ -87,68 +64,6 @@ def _jit_flags() -> list[str]:
 
 
 JIT = {"cffi_extra_compile_args": _jit_flags()}
-
-
-@dataclass(frozen=True)
-class Material:
-    Y: float
-    h: float
-    nu: float = 0.33
-
-    def __post_init__(self):
-        for key in ("Y", "h", "nu"):  # the scene schema's ranges
-            check_value(f"shell.{key}", getattr(self, key))
-
-
-@dataclass
-class Kinematics:
-    F: object
-    a: object
-    b: object
-    N: object
-
-
-def kinematics(mesh, u=None) -> Kinematics:
-    """a, b, N of x = X + u (u=None: the reference surface, built without a zero field)."""
-    J = ufl.Jacobian(mesh)
-    n0 = reference_normal(mesh)
-    P0 = ufl.Identity(3) - ufl.outer(n0, n0)
-    F = P0 if u is None else P0 + ufl.grad(u)
-    g0, g1 = F * J[:, 0], F * J[:, 1]
-    n = ufl.cross(g0, g1)
-    N = n / ufl.sqrt(ufl.dot(n, n))
-    # b = -Fᵀ grad N = N·grad F (the gradient of N·F = 0): the same value without
-    # differentiating N = n/|n|, which halves the Jacobian's compile time and speeds up its
-    # assembly (docs/notes-shell.md).
-    i, j, l = ufl.indices(3)
-    b = ufl.as_tensor(N[l] * ufl.grad(F)[l, j, i], (j, i))
-    return Kinematics(F=F, a=F.T * F, b=b, N=N)
-
-
-def hinge_angle(k: Kinematics, mu) -> object:
-    """θ = ρ φ on interior facets: φ = atan2(½[N⁺·t⁻ + N⁻·t⁺], N⁺·N⁻) the angle between the
-    cells (t = Fμ/ρ the deformed unit conormals), ρ = {|Fμ|} the stretch across the edge.
-
-    ρ φ scales like the covariant curvature (a uniformly scaled surface keeps φ, and b̄ = (1 - A_I c)
-    b̄₀ is matched by the same factor on θ̄). The plain C0-IP measure ½[N⁺·F⁻μ⁻ + N⁻·F⁺μ⁺] = ρ sin φ
-    equals ρ φ to O(φ³) on smooth surfaces but is not monotone beyond 90°: a prism's 120° edge had the
-    measure of a 60° one and a cube's 90° edge had no hinge stiffness (d sin φ/dφ = 0)."""
-    tm, tp = k.F("-") * mu("-"), k.F("+") * mu("+")
-    rm, rp = ufl.sqrt(ufl.dot(tm, tm)), ufl.sqrt(ufl.dot(tp, tp))
-    sin = 0.5 * (ufl.dot(k.N("+"), tm) / rm + ufl.dot(k.N("-"), tp) / rp)
-    return 0.5 * (rm + rp) * ufl.atan2(sin, ufl.dot(k.N("+"), k.N("-")))
-
-
-@dataclass
-class Activation:
-    """Chemical activation of the rest state: ā = exp(-A_C c) ā₀, b̄ = (1 - A_I c) b̄₀.
-
-    ``c=None``: no chemistry, the activation is not built at all. A_C and A_I become
-    Constants (``shell.A_C.value = ...`` changes them without a recompile).
-    """
-    c: object = None          # Function / UFL expression on the mesh, or None (no chemistry)
-    A_C: float = 0.0
-    A_I: float = 0.0
 
 
 @dataclass
@@ -228,92 +143,33 @@ class KoiterShell:
     # -- energy ----------------------------------------------------------------------------
     def _constants(self):
         """Material and activation numbers as Constants: changing them needs no recompile."""
-        mesh, m = self.mesh, self.material
-        c = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
-        self.Y, self.h, self.nu = c(m.Y), c(m.h), c(m.nu)
-        self.beta = c(self.opt.beta)
-        self.A_C, self.A_I = c(self.act.A_C), c(self.act.A_I)
+        k = ShellConstants.build(self.mesh, self.material, self.act, self.opt.beta)
+        self.constants = k
+        self.Y, self.h, self.nu, self.beta, self.A_C, self.A_I = k.Y, k.h, k.nu, k.beta, k.A_C, k.A_I
 
     def _energy(self, clamped, symmetry, line_loads, surface_load, edge_moments=()):
+        """The Koiter energy plus the terms the options and arguments ask for, and no others."""
         self._constants()
         mesh, o = self.mesh, self.opt
-        Y, h, nu = self.Y, self.h, self.nu
-        Cm = Y * h / (8 * (1 - nu**2))
-        D = Y * h**3 / (12 * (1 - nu**2))
-        k = kinematics(mesh, self.u)
-        k0 = kinematics(mesh)
-        P0 = k0.a
-        if self.act.c is not None:
-            lam = ufl.exp(-self.A_C * self.act.c)
-            fb = 1.0 - self.A_I * self.act.c
-            abar, inv, area, bbar = lam * P0, P0 / lam, lam, fb * k0.b
-            self.terms.append("chemical activation")
-        else:
-            fb = None
-            abar, inv, area, bbar = P0, P0, 1.0, k0.b
-        if o.rest_curvature is not None:
-            bbar = bbar + P0 * o.rest_curvature * P0  # θ̄ unchanged: see the module docstring
-            self.terms.append("rest curvature")
-        S = inv * (k.a - abar)
-        K = inv * (k.b - bbar)
-        W_S = Cm * ((1 - nu) * ufl.tr(S * S) + nu * ufl.tr(S) ** 2) * area
-        W_B = 0.5 * D * ((1 - nu) * ufl.tr(K * K) + nu * ufl.tr(K) ** 2) * area
-        self.terms += ["stretching", "bending"]
-        E = (W_S + W_B) * self.dx
-
-        # C0 interior penalty on interior edges
-        mu = ufl.FacetNormal(mesh)
-        hK = cell_diameter(mesh)
-        h_E = ufl.avg(hK)
-        Mmom = D * ((1 - nu) * K + nu * ufl.tr(K) * P0)  # ∂W_B/∂b (λ_a cancels)
-        theta = hinge_angle(k, mu)
-        theta0 = hinge_angle(k0, mu)
-        theta_bar = theta0 if fb is None else ufl.avg(fb) * theta0
-        jump = theta - theta_bar
-        Mnn = ufl.avg(ufl.dot(mu, Mmom * mu))
-        E += (-Mnn * jump + self.beta * D / (2 * h_E) * jump**2) * self.dS
-        self.terms.append("interior-penalty edges")
-
-        # weak rotation conditions on boundary edges (same CIP form, the far side fixed); each
-        # θ is measured from its rest value θ̄ (the same expression at u = 0) as in the interior
-        for ft, tag in clamped:
-            ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
-            # the far side is the reference cell: θ = ½(n0·Fμ - N·μ); at u = 0 (F = P0, N = n0)
-            # both terms vanish since μ is tangent to the cell, so θ̄ = 0 on any mesh
-            th = 0.5 * (ufl.dot(k0.N, k.F * mu) - ufl.dot(k.N, mu))
-            E += (-ufl.dot(mu, Mmom * mu) * th + self.beta * D / hK * th**2) * ds(tag)
-            self.terms.append(f"clamped edge {tag}")
-        for ft, tag, normal in symmetry:
-            ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
-            e = ufl.as_vector(np.asarray(normal, float) / np.linalg.norm(normal))
-            # mirror image as the neighbour: θ = N·Q F μ with Q = I - 2 e e (half the edge).
-            # θ̄ = -2(n0·e)(e·μ) ≠ 0 where the discrete surface meets the plane off 90°
-            # (curved P2 meshes); times the interior hinges' chemical factor fb
-            th = -2.0 * ufl.dot(k.N, e) * ufl.dot(e, k.F * mu)
-            th0 = -2.0 * ufl.dot(k0.N, e) * ufl.dot(e, k0.F * mu)
-            jump_s = th - (th0 if fb is None else fb * th0)
-            E += 0.5 * (-ufl.dot(mu, Mmom * mu) * jump_s + self.beta * D / (2 * hK) * jump_s**2) * ds(tag)
-            self.terms.append(f"symmetry edge {tag}")
-
+        E, terms, k = koiter_energy(mesh, self.u, self.constants, self.act, dx=self.dx, dS=self.dS,
+                                    quadrature_degree=o.quadrature_degree, rest_curvature=o.rest_curvature,
+                                    clamped=clamped, symmetry=symmetry)
+        self.terms += terms
         if o.gravity is not None:
             rho, g, direction = o.gravity
-            d = ufl.as_vector(np.asarray(direction, float) / np.linalg.norm(direction))
             self.rho_g = fem.Constant(mesh, PETSc.ScalarType(rho * g))
-            E += -self.rho_g * ufl.dot(d, self.u) * self.dx
+            E += loads.gravity(self.u, self.rho_g, direction, self.dx)
             self.terms.append("gravity")
         if surface_load is not None:
-            E += -self.load_factor * ufl.dot(ufl.as_vector(surface_load), self.u) * self.dx
+            E += loads.surface_load(self.u, surface_load, self.load_factor, self.dx)
             self.terms.append("surface load")
         for ft, tag, f in line_loads:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft)
-            E += -self.load_factor * ufl.dot(ufl.as_vector(f), self.u) * ds(tag)
+            E += loads.line_load(self.u, f, self.load_factor, ds(tag))
             self.terms.append(f"line load {tag}")
         for ft, tag, m, axis in edge_moments:
             ds = ufl.Measure("ds", domain=mesh, subdomain_data=ft, metadata={"quadrature_degree": o.quadrature_degree})
-            a = ufl.as_vector(np.asarray(axis, float) / np.linalg.norm(axis))
-            Nr = kinematics(mesh, self.u_moment_ref).N
-            phi = ufl.atan2(ufl.dot(ufl.cross(Nr, k.N), a), ufl.dot(Nr, k.N))
-            E += -self.load_factor * m * phi * ds(tag)
+            E += loads.edge_moment(mesh, k.N, self.u_moment_ref, m, axis, self.load_factor, ds(tag))
             self.terms.append(f"edge moment {tag}")
         if o.ground is not None:
             from shellwave.physics.contact import GroundForms
@@ -328,7 +184,7 @@ class KoiterShell:
         if o.viscosity > 0:
             # a Constant: settling and step cuts raise it (a shorter pseudo-time step)
             self.eta = fem.Constant(mesh, PETSc.ScalarType(o.viscosity))
-            E += 0.5 * self.eta * ufl.dot(self.u - self.u_prev, self.u - self.u_prev) * self.dx
+            E += loads.viscous_increment(self.u, self.u_prev, self.eta, self.dx)
             self.terms.append("viscous increment")
         return E
 
@@ -338,12 +194,7 @@ class KoiterShell:
         if self.mu_V == 0.0:
             self._vol = None
             return
-        k = kinematics(self.mesh, self.u)
-        x = ufl.SpatialCoordinate(self.mesh) + self.u
-        J = ufl.Jacobian(self.mesh)
-        j0 = ufl.cross(J[:, 0], J[:, 1])
-        # V = 1/3 ∮ x·n dA = 1/3 ∫ x·(F t0 × F t1)/|t0 × t1| dA0
-        vol = ufl.dot(x, ufl.cross(k.F * J[:, 0], k.F * J[:, 1])) / (3 * ufl.sqrt(ufl.dot(j0, j0))) * self.dx
+        vol = enclosed_volume(self.mesh, self.u, self.dx)
         v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
         self._vol = fem.form(vol, jit_options=JIT)
         self._dvol = fem.form(ufl.derivative(vol, self.u, v), jit_options=JIT)

@@ -92,7 +92,8 @@ from petsc4py import PETSc
 
 from shellwave.geometry import meshes
 from shellwave.errors import SolverError
-from shellwave.solvers.shell import KoiterShell, Material, PointLoad, ShellOptions, fix_facets, pin_points
+from shellwave.physics.koiter import Material
+from shellwave.solvers.shell import KoiterShell, PointLoad, ShellOptions, fix_facets, pin_points
 from shellwave.verify import CaseResult, case, observed_order
 from shellwave.verify.telegraph import mean_cell_diameter
 

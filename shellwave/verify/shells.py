@@ -15,7 +15,8 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from shellwave.geometry import meshes
-from shellwave.solvers.shell import Activation, KoiterShell, Material, pin_points
+from shellwave.physics.koiter import Activation, Material
+from shellwave.solvers.shell import KoiterShell, pin_points
 from shellwave.verify import CaseResult, case, observed_order
 
 SPHERE_PINS = [((0, 0, 1), (0, 1, 2)), ((0, 0, -1), (0, 1)), ((1, 0, 0), (1,))]
