@@ -220,23 +220,23 @@ def test_chord_budget_stops_a_slow_chord(work, comm):
     rtol = snes.getTolerances()[0]
     assert rtol == scene.coupling.shell_rtol
     cs.opt.refresh_its = 10
-    assert cs._refresh_limit() == 10
+    assert cs.ladder.refresh_limit() == 10
 
     def run(norms):
-        return [cs._chord_test(snes, k, (0.0, 0.0, f)) for k, f in enumerate(norms)]
+        return [cs.ladder.chord_test(snes, k, (0.0, 0.0, f)) for k, f in enumerate(norms)]
 
     fast = [1.0, 0.1, 0.01, 0.9 * rtol]
     assert run(fast) == [R.ITERATING] * 3 + [R.CONVERGED_FNORM_RELATIVE]
     slow = [1.0, 0.8, 0.64]  # rate 0.8: ~31 iterations to 1e-3
-    assert run(slow)[-1] == R.DIVERGED_MAX_IT and cs._chord_slow[0] == 2 and 25 < cs._chord_slow[1] < 35
-    cs._chord_slow = None
+    assert run(slow)[-1] == R.DIVERGED_MAX_IT and cs.ladder._chord_slow[0] == 2 and 25 < cs.ladder._chord_slow[1] < 35
+    cs.ladder._chord_slow = None
     nearly = [1.0, 0.3, 0.09, 0.027]  # rate 0.3: converges at 6 < 10, so it goes on
-    assert run(nearly) == [R.ITERATING] * 4 and cs._chord_slow is None
+    assert run(nearly) == [R.ITERATING] * 4 and cs.ladder._chord_slow is None
     assert run([1.0, float("nan")])[-1] == R.DIVERGED_FUNCTION_NANORINF
     # a fresh-but-frozen Jacobian (no budget): a slow chord goes on, a diverging one stops
-    fresh = [cs._chord_test(snes, k, (0.0, 0.0, f), budget=False) for k, f in enumerate(slow + [0.5])]
+    fresh = [cs.ladder.chord_test(snes, k, (0.0, 0.0, f), budget=False) for k, f in enumerate(slow + [0.5])]
     assert fresh == [R.ITERATING] * 4
-    fresh = [cs._chord_test(snes, k, (0.0, 0.0, f), budget=False) for k, f in enumerate([1.0, 0.5, 1.2])]
+    fresh = [cs.ladder.chord_test(snes, k, (0.0, 0.0, f), budget=False) for k, f in enumerate([1.0, 0.5, 1.2])]
     assert fresh == [R.ITERATING] * 2 + [R.DIVERGED_DTOL]
 
 
@@ -268,11 +268,11 @@ def test_predictor_backoff_after_only_the_last_state_converged(work, comm, monke
     assert all(s[-1] for s in starts), "every solve ends converged from uⁿ"
     # predicted (fails, then uⁿ), 1 skipped, predicted, 2 skipped, predicted, 4 skipped, ...
     assert pattern == "P-P--P----P-", pattern
-    assert cs._predict_backoff == 8
+    assert cs.ladder._predict_backoff == 8
     accept_any[0] = True  # the predictor works again: the schedule resets
     for _ in range(9):
         equilibrate()
-    assert cs._predict_backoff == 0 and cs._skip_predict == 0
+    assert cs.ladder._predict_backoff == 0 and cs.ladder._skip_predict == 0
 
 
 def test_invalid_coupled_scenes():

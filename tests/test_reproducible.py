@@ -3,7 +3,7 @@ and residual norms, never measured time. A short coupled run done twice in one p
 the same summary (wall times aside) and bitwise the same fields and csv files; one rank.
 
 refresh_its = 2 makes refresh decisions frequent (each run refreshes). With the refresh limit
-made clock-dependent again (a monkeypatched ``_refresh_limit``) this test fails on the summary;
+made clock-dependent again (a monkeypatched ``ShellSolveLadder.refresh_limit``) this test fails on the summary;
 the code of 08d1bf0 passed it twice, its timed limit not crossing a decision on this small
 mesh (the issue's two default-starfish runs did differ). The walking case takes the split-ground
 path ("ground" iterations after a chord of ground_chord_its).

@@ -18,20 +18,12 @@ Either way one shell solve per step (plus one at output times, so that written u
 the written c). In insensitive mode the chemistry does not see u, nothing deformation-related
 is compiled into it, and the shell is solved at c^{n+1}.
 
-Shell solves keep the Jacobian and its LU across steps (a chord method: SNES lag -1, the
-factorisation persists) and start from the extrapolation 2uⁿ − uⁿ⁻¹. The Jacobian is refreshed
-when a solve needed more than ``refresh_its`` iterations or failed; a chord whose observed rate
-says it would need more than that stops early (``_chord_test``), and
-after a fresh-but-frozen Jacobian failed, Newton goes first for the next solves. A failure of the shell or
-of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts`` levels)
-with a log line; beyond that the step fails with the solvers' reasons. With a viscous term,
-a failed shell solve is first retried as an overdamped relaxation at the frozen chemistry
-(``relax_steps`` pseudo-steps, viscosity raised where needed): a snap-through the single
-incremental step cannot follow (``CoupledShell._relax``; counted in stats "relaxations").
-
-Every solver decision follows from iteration counts and residual norms (SNES's, the same on
-every rank), never from measured time, so the same command gives the same numbers; the wall
-times in ``StepTimes`` are only reported.
+Each shell solve starts from the extrapolation 2uⁿ − uⁿ⁻¹ and is attempted cheapest first by a
+``ShellSolveLadder`` (shellwave.solvers.shell_ladder: kept LU, fresh Jacobian, Newton,
+overdamped relaxation; decisions from iteration counts and residuals only, so the same command
+gives the same numbers; the wall times in ``StepTimes`` are only reported). A failure of the
+shell or of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts``
+levels) with a log line; beyond that the step fails with the solvers' reasons.
 
 With ``adaptive_tol`` (scene: time.adaptive, time.tol) a step is taken as error-controlled
 substeps Δt/2^k (``CoupledShell._adaptive_step``, estimator timestepping.StepController).
@@ -48,7 +40,6 @@ import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
 from dolfinx import fem
@@ -61,18 +52,13 @@ from shellwave.physics.koiter import Activation, Material
 from shellwave.solvers.shell import KoiterShell, ShellOptions
 from shellwave.solvers.timestepping import StepController
 from shellwave.solvers.petsc import reason_name
+from shellwave.solvers.shell_ladder import CHORD, ShellSolveLadder
 
 log = logging.getLogger("shellwave")
 
 MODES = ("sensitive", "insensitive")
 SPLITTINGS = ("lie", "strang")
 WAVE_FORMS = ("material", "conservative")
-
-# chord method: Jacobian/LU kept across solves until refreshed by the driver; plain steps
-# (a line search on ‖F‖ needs a true Newton direction)
-CHORD = {"snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_max_it": 30, "snes_stol": 0.0,
-         "snes_divergence_tolerance": 1e300}  # (-1 means "default" in PETSc >= 3.22, not "off")
-
 
 @dataclass
 class CouplingOptions:
@@ -139,7 +125,7 @@ class CoupledShell:
         # true Newton direction); plain Newton steps overshoot at sharp edges (notes-coupling.md)
         user_ls = "snes_linesearch_type" in sopt.petsc_options or \
             PETSc.Options().hasName(sopt.prefix + "snes_linesearch_type")
-        self._newton_ls = None if user_ls or ground else "bt"
+        newton_ls = None if user_ls or ground else "bt"
         sopt.petsc_options = {**CHORD, **ground, "snes_rtol": self.opt.shell_rtol,
                               "snes_atol": self.opt.shell_atol * material.Y * material.h * length,
                               **sopt.petsc_options}
@@ -160,11 +146,9 @@ class CoupledShell:
         self.stats = {"steps": 0, "shell_solves": 0, "shell_iterations": 0, "jacobian_refreshes": 0,
                       "step_cuts": 0, "max_shell_iterations": 0, "relaxations": 0, "relaxation_steps": 0,
                       "slow_chords": 0, "ground_solves": 0, "unsynced_outputs": 0}
-        self._refresh = True
-        self._skip_fresh = self._fresh_backoff = 0
-        self._skip_ground = self._ground_backoff = 0
-        self._skip_predict = self._predict_backoff = 0
-        self._chord_slow = None
+        # which attempts a shell solve makes (chord, fresh Jacobian, Newton, relaxation)
+        self.ladder = ShellSolveLadder(self.shell, self.opt, self.stats, clock=lambda: self.t,
+                                       newton_linesearch=newton_ls, length=length)
         self.controller = None
         self.level = 0              # adaptive mode: the next substep is dt/2^level
         if self.opt.adaptive_tol is not None:
@@ -208,8 +192,7 @@ class CoupledShell:
         sh = self.shell
         self.c_geom.x.array[:] = c
         u_start = sh.u.x.array.copy()
-        if predict and self._skip_predict > 0:  # the predictor misled the last solves: start from uⁿ
-            self._skip_predict -= 1
+        if predict and not self.ladder.use_predictor():  # it misled the last solves: start from uⁿ
             predict = False
         if predict:
             r = 1.0 if dt is None or self._dt_old is None else dt / self._dt_old
@@ -219,7 +202,7 @@ class CoupledShell:
         r0, j0 = sh.timings["residual"], sh.timings["jacobian"] + sh.timings["ground_jacobian"]
         res = jac = fact = solve = 0.0
         try:
-            its = self._solve_with_refresh(u_start)
+            its = self.ladder.solve(u_start)
         finally:
             T = self.times.t
             fact = _event("MatLUFactorNum") + _event("MatLUFactorSym") - ev0["MatLUFactorNum"] - ev0["MatLUFactorSym"]
@@ -236,216 +219,8 @@ class CoupledShell:
         self.stats["shell_solves"] += 1
         self.stats["shell_iterations"] += its
         self.stats["max_shell_iterations"] = max(self.stats["max_shell_iterations"], its)
-        # SNES's iteration count is the same on every rank, so every rank decides alike
-        if not sh.split_ground and its > self._refresh_limit():
-            self._refresh = True
+        self.ladder.after_solve(its)
         return its
-
-    def _refresh_limit(self) -> int:
-        """A chord's iteration budget: a longer solve refreshes the Jacobian (on a split ground
-        the chord hands over to "ground" iterations instead, which cost a factorisation each)."""
-        if self.shell.split_ground:
-            return max(self.opt.refresh_its, self.opt.ground_chord_its)
-        return self.opt.refresh_its
-
-    def _chord_test(self, snes, its, norms, budget: bool = True, f0: float | None = None,
-                    limit: float | None = None):
-        """SNES convergence test of a chord attempt: PETSc's default test (rtol, atol, max_it)
-        plus a budget. A chord that will not converge within the refresh limit (rate from its
-        last two iterations) leads to a refresh after the solve anyway, so when more than 3
-        iterations are still to go it stops now and the fresh Jacobian does the rest (which
-        takes far fewer). Without ``budget`` (a fresh-but-frozen Jacobian, followed only by
-        Newton) it stops only a chord that diverges: ‖F‖ not lower than two iterations before
-        (such chords otherwise run on to an overflow). Measurements: docs/notes-coupling.md."""
-        R = PETSc.SNES.ConvergedReason
-        fnorm = norms[2]
-        rtol, atol, _, max_it = snes.getTolerances()
-        if self.shell.opt.ground is not None:
-            # Newton's last (quadratic) step lands far below rtol, a chord just below it: a decade
-            # lower makes the chord's contact force Newton's, for ≈ 2 more residuals
-            rtol *= 0.1
-        if its == 0:  # (f0: the residual the tolerance is relative to, if not this solve's first)
-            self._chord_f = [] if f0 is None else [f0]
-        self._chord_f.append(fnorm)
-        f = self._chord_f
-        if not math.isfinite(fnorm):
-            return R.DIVERGED_FUNCTION_NANORINF
-        if fnorm < atol:
-            return R.CONVERGED_FNORM_ABS
-        if its > 0 and fnorm <= rtol * f[0]:
-            return R.CONVERGED_FNORM_RELATIVE
-        if its >= max_it:
-            return R.DIVERGED_MAX_IT
-        if limit is not None and not budget and its >= limit:
-            self._chord_slow = (its, math.inf)
-            return R.DIVERGED_MAX_IT
-        if its >= 2 and not budget:
-            return R.DIVERGED_DTOL if f[-1] >= f[-3] else R.ITERATING
-        if its >= 2:
-            rho = math.sqrt(f[-1] / f[-3])  # two steps: chord residuals alternate
-            target = max(rtol * f[0], atol)
-            left = math.inf if rho >= 1.0 else math.log(target / fnorm) / math.log(rho)
-            if left > 3 and its + left > (self._refresh_limit() if limit is None else limit):
-                self._chord_slow = (its, its + left)
-                return R.DIVERGED_MAX_IT
-        return R.ITERATING
-
-    def _solve_with_refresh(self, u_start: np.ndarray) -> int:
-        """Chord on the kept LU; on failure a fresh Jacobian; then full Newton from the
-        predictor and, last, full Newton from the last state (a predictor after a snap-through
-        can land far from the next equilibrium)."""
-        sh = self.shell
-        u_try = sh.u.x.array.copy()
-        # on the ground a fresh-but-then-frozen Jacobian rarely survives the friction and contact
-        # nonlinearity: go to Newton; where a fresh-but-frozen Jacobian just failed (strongly
-        # nonlinear steps come in runs), Newton goes first for the next 1, 2, 4, 8 solves
-        # (doubling while it keeps failing)
-        # With the ground's Jacobian split off (KoiterShell._ground_update), the kept LU's chord
-        # (cheap iterations) hands over where it stalls to "ground": iterations on the kept shell
-        # Jacobian plus the ground's at each iterate, re-factorised (Newton's residuals without
-        # its shell assembly), continuing from the chord's last iterate. A refresh ("fresh")
-        # assembles the shell's part at the predictor, then does the same.
-        split = sh.split_ground
-        if split:
-            # where the shell's own nonlinearity, not the ground's, stalls the chord the "ground"
-            # attempt stops after refresh_its iterations and is skipped for the next 1, 2, 4, 8
-            # solves while that goes on. (Not a chord's rate test: like Newton's, its early
-            # iterations are slow, the later ones fast.)
-            ground = [] if self._skip_ground > 0 else ["ground"]
-            self._skip_ground = max(self._skip_ground - 1, 0)
-            attempts = (["fresh"] if self._refresh else ["chord"] + ground) + ["newton"]
-        else:
-            middle = [] if sh.opt.ground is not None or self._skip_fresh > 0 else ["fresh"]
-            self._skip_fresh = max(self._skip_fresh - 1, 0)
-            attempts = (["chord"] if not self._refresh else []) + middle + ["newton"]
-        u_chord, f0 = None, None
-        if not np.array_equal(u_try, u_start):
-            attempts.append("newton from the last state")
-        for k, how in enumerate(attempts):
-            if how == "fresh":
-                sh.request_jacobian()
-                self.stats["jacobian_refreshes"] += 1
-            sh.reuse_jacobian = not how.startswith("newton")
-            sh.ground_refresh = how in ("ground", "fresh")
-            if how == "newton from the last state":
-                sh.u.x.array[:] = u_start
-            if how == "ground" and u_chord is not None:
-                sh.u.x.array[:] = u_chord
-            if sh.u_prev is not None:
-                sh.u_prev.x.array[:] = u_start
-            self._chord_slow = None
-            test = {"chord": self._chord_test,
-                    "fresh": partial(self._chord_test, budget=False, limit=self.opt.refresh_its if split else None),
-                    "ground": partial(self._chord_test, budget=False, f0=f0, limit=self.opt.refresh_its)}
-            sh.snes.setConvergenceTest(test.get(how, "default"))
-            newton_ls = self._newton_ls if how.startswith("newton") else None
-            if newton_ls:
-                ls = sh.snes.getLineSearch()
-                plain, _ = ls.getType(), ls.setType(newton_ls)
-            try:
-                its = sh.solve(raise_on_failure=False)
-            finally:
-                sh.snes.setConvergenceTest("default")
-                sh.reuse_jacobian, sh.ground_refresh = True, False
-                if newton_ls:
-                    ls.setType(plain)
-            reason = reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason())
-            log.debug("shell %s at t=%.4g: %d iterations, %s", how, self.t, sh.snes.getIterationNumber(), reason)
-            if how == "fresh":
-                self._fresh_backoff = 0 if its >= 0 else max(2 * self._fresh_backoff, 1)
-                self._skip_fresh = min(self._fresh_backoff, 8)
-            if how == "ground":
-                self._ground_backoff = 0 if its >= 0 else max(2 * self._ground_backoff, 1)
-                self._skip_ground = min(self._ground_backoff, 8)
-            if its >= 0 and how in ("ground", "fresh") and split:
-                # the shell's part is renewed only by a Newton solve, where "ground" failed
-                # (renewing it after long "ground" solves cost more than it saved); on the ground
-                # the block below keeps the LU (no refresh)
-                self.stats["ground_solves"] += 1
-            if its >= 0:
-                # the kept LU is Newton's last: pinned shells refresh it at the next predictor
-                # ("fresh"); on the ground the next solve tries a chord on it first (cheaper, the
-                # same trajectory; a chord that stalls stops within a few residuals, then Newton)
-                self._refresh = how.startswith("newton") and sh.opt.ground is None
-                # only the last state converged (the predictor misleads in runs of steps): no
-                # predictor for the next 1, 2, 4, 8 solves (doubling while it keeps happening)
-                if how == "newton from the last state":
-                    self._predict_backoff = max(2 * self._predict_backoff, 1)
-                    self._skip_predict = min(self._predict_backoff, 8)
-                elif not np.array_equal(u_try, u_start):
-                    self._predict_backoff = 0
-                return its
-            if how == "chord" and self._chord_slow is not None:
-                sh.assign(sh.x)  # where it stopped: converging, only slowly
-                u_chord, f0 = sh.u.x.array.copy(), self._chord_f[0]
-            sh.u.x.array[:] = u_try
-            if self._chord_slow is not None:
-                log.debug("shell: %s too slow at t=%.4g (%d iterations done, ~%.0f needed); next: %s", how,
-                          self.t, *self._chord_slow, attempts[k + 1] if k + 1 < len(attempts) else "none")
-                self.stats["slow_chords"] += 1
-            elif k + 1 < len(attempts):
-                log.info("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,
-                         attempts[k + 1])
-        sh.u.x.array[:] = u_start
-        self._refresh = True
-        if sh.eta is not None and self.opt.relax_steps > 0:
-            log.info("shell: newton failed (%s) at t=%.4g; trying overdamped relaxation", reason, self.t)
-            its, why = self._relax(u_start)
-            if its >= 0:
-                return its
-            attempts.append("relaxation")
-            reason = why
-        raise SolverError(f"shell SNES failed at t={self.t:.6g} ({', '.join(attempts)}): {reason}")
-
-    def _relax(self, u_start: np.ndarray) -> tuple[int, str]:
-        """Overdamped relaxation at the new (frozen) chemistry, for a snap-through that one
-        incremental step at the scene's viscosity η cannot follow (its Hessian + η is indefinite:
-        Newton then creeps downhill for many iterations).
-
-        Pseudo-steps, each anchored at the last state (viscous and friction terms), with η raised
-        ×4 until a step converges and lowered ×4 after easy ones; done when a step converges at
-        the scene's η. The shell's relaxation time is far below the wave's (docs/model.md §1.5), so the
-        chemistry waits. Returns (Newton iterations spent, "") or (-1, why) with the state put back."""
-        sh = self.shell
-        eta0, m, total = float(sh.eta.value), 4.0, 0
-        wait, easy, fails = 1, 0, 0  # easy steps before η is lowered; doubled after each failure (no ping-pong)
-        sh.u.x.array[:] = u_start
-        sh.reuse_jacobian = False  # Newton: η changes the Jacobian
-        why = f"not at rest after {self.opt.relax_steps} relaxation steps"
-        try:
-            for k in range(self.opt.relax_steps):
-                sh.eta.value = eta0 * m
-                u_n = sh.u.x.array.copy()
-                its = sh.viscous_step(raise_on_failure=False)
-                log.debug("relaxation step %d: viscosity ×%g, %d iterations", k, m, its)
-                if its < 0:
-                    sh.u.x.array[:] = u_n
-                    fails += 1
-                    # (relaxations that succeed fail only a few pseudo-steps: notes-coupling.md)
-                    if m >= 4.0**7 or fails >= 8:
-                        limit = "4^7 times the viscosity" if m >= 4.0**7 else "8 failed pseudo-steps"
-                        why = (f"relaxation gave up after {limit} ("
-                               + reason_name(PETSc.SNES.ConvergedReason, sh.snes.getConvergedReason()) + ")")
-                        why += sh.fold_note()  # the last pseudo-state: the mesh may be what fails
-                        break
-                    m *= 4.0
-                    wait, easy = min(2 * wait, 16), 0
-                    continue
-                total += its
-                if m == 1.0:
-                    self.stats["relaxations"] += 1
-                    self.stats["relaxation_steps"] += k + 1
-                    log.info("shell: relaxed at t=%.4g in %d overdamped pseudo-steps (%d Newton iterations)",
-                             self.t, k + 1, total)
-                    return total, ""
-                easy = easy + 1 if its <= 6 else 0
-                if easy >= wait:
-                    m, easy = max(1.0, m / 4.0), 0
-        finally:
-            sh.eta.value = eta0
-            sh.reuse_jacobian = True
-        sh.u.x.array[:] = u_start
-        return -1, why
 
     # -- coupled step ---------------------------------------------------------------------
     @property
@@ -506,7 +281,7 @@ class CoupledShell:
                 self.shell.reuse_jacobian = True
         if rho_g is None and self.shell.bcs and self.shell.eta is not None:
             self._static_start()
-        self._refresh = True
+        self.ladder.request_refresh()
         self.u_old[:] = self.shell.u.x.array
         self._geometry_changed()
 
