@@ -161,7 +161,8 @@ def test_resume_may_change_the_end_and_the_ground_chord_only():
 
 
 @pytest.mark.parametrize("key, value", [("ground.friction", 11.0), ("ground.stiffness", 1e7), ("chemistry.degree", 3),
-                                        ("time.dt", -1.0), ("shell.nu", 0.495), ("shell.Y", 1e13), ("shell.h", 0.0)])
+                                        ("time.dt", -1.0), ("shell.nu", 0.495), ("shell.Y", 1e13), ("shell.h", 0.0),
+                                        ("coupling.mode", "sideways"), ("coupling.refresh_its", 0)])
 def test_objects_refuse_what_the_scene_refuses(key, value, sphere_p1):
     """One table of ranges: a value the scene schema refuses is refused, with the same message,
     by the object a Python user builds directly."""
@@ -175,6 +176,9 @@ def test_objects_refuse_what_the_scene_refuses(key, value, sphere_p1):
     with pytest.raises(InputError) as obj_err:
         if section == "ground":
             Ground(**{name: value})
+        elif section == "coupling":
+            from shellwave.coupling.splitting import CouplingOptions
+            CouplingOptions(**{name: value})
         elif section == "shell":
             from shellwave.physics.koiter import Material
             Material(**{"Y": 1.0, "h": 0.1, name: value})

@@ -47,6 +47,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from shellwave.solvers.chemistry import SurfaceChemistry
+from shellwave.config.scenes import check_value
 from shellwave.errors import InputError, SolverError
 from shellwave.physics.koiter import Activation, Material
 from shellwave.solvers.shell import KoiterShell, ShellOptions
@@ -56,9 +57,6 @@ from shellwave.solvers.shell_ladder import CHORD, ShellSolveLadder
 
 log = logging.getLogger("shellwave")
 
-MODES = ("sensitive", "insensitive")
-SPLITTINGS = ("lie", "strang")
-WAVE_FORMS = ("material", "conservative")
 
 @dataclass
 class CouplingOptions:
@@ -84,12 +82,9 @@ class CouplingOptions:
     wave_form: str = "material"
 
     def __post_init__(self):
-        if self.mode not in MODES:
-            raise InputError(f"coupling.mode: '{self.mode}' is not one of {', '.join(MODES)}")
-        if self.splitting not in SPLITTINGS:
-            raise InputError(f"coupling.splitting: '{self.splitting}' is not one of {', '.join(SPLITTINGS)}")
-        if self.wave_form not in WAVE_FORMS:
-            raise InputError(f"coupling.wave_form: '{self.wave_form}' is not one of {', '.join(WAVE_FORMS)}")
+        for key in ("mode", "splitting", "wave_form", "refresh_its", "ground_chord_its", "max_cuts", "relax_steps",
+                    "shell_rtol"):  # the scene schema's choices and ranges
+            check_value(f"coupling.{key}", getattr(self, key))
         if self.wave_form == "conservative" and self.mode != "sensitive":
             raise InputError("coupling.wave_form: 'conservative' needs coupling.mode = 'sensitive' "
                              "(an insensitive run's chemistry does not see the surface move)")
