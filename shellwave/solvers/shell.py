@@ -35,7 +35,7 @@ from shellwave.errors import InputError, SolverError
 from shellwave.physics import loads
 from shellwave.physics.koiter import (Activation, Material, ShellConstants,
                                       kinematics, koiter_energy)
-from shellwave.physics.volume import enclosed_volume
+from shellwave.solvers.volume_penalty import VolumePenalty
 from shellwave.solvers.petsc import reason_name, scoped_options, set_from_options, weak_callback
 
 
@@ -191,25 +191,20 @@ class KoiterShell:
     # -- volume penalty (a rank-one Jacobian update) ---------------------------------------
     def _setup_volume(self):
         self.mu_V = self.opt.volume_penalty
-        if self.mu_V == 0.0:
-            self._vol = None
-            return
-        vol = enclosed_volume(self.mesh, self.u, self.dx)
-        v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
-        self._vol = fem.form(vol, jit_options=JIT)
-        self._dvol = fem.form(ufl.derivative(vol, self.u, v), jit_options=JIT)
-        self._d2vol = fem.form(ufl.derivative(ufl.derivative(vol, self.u, v), self.u, du), jit_options=JIT)
-        self.V_bar = self.volume()
-        self._g = fem_petsc.create_vector(self.V)
-        self.terms.append("volume penalty")
+        self._volume = None if self.mu_V == 0.0 else VolumePenalty(self.mesh, self.V, self.u, self.mu_V, self.dx,
+                                                                   self.bcs, JIT)
+        if self._volume is not None:
+            self.V_bar = self._volume.V_bar
+            self.terms.append("volume penalty")
 
     @property
     def has_volume(self) -> bool:
         """Whether the volume penalty is built (μ_V > 0)."""
-        return self._vol is not None
+        return self._volume is not None
 
     def volume(self) -> float:
-        return self.mesh.comm.allreduce(fem.assemble_scalar(self._vol))
+        """The enclosed volume of the current state (volume penalty only)."""
+        return self._volume.volume()
 
     # -- loads -----------------------------------------------------------------------------
     def _locate_point_loads(self, loads):
@@ -243,8 +238,8 @@ class KoiterShell:
                     "snes_atol": 1e-12, "snes_stol": 0.0, "snes_max_it": 50,
                     "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
         user = set(self.opt.petsc_options) | {k for k in ("ksp_type", "pc_type") if PETSc.Options().hasName(pre + k)}
-        self._sherman_morrison = self._vol is not None and not ({"ksp_type", "pc_type"} & user)
-        if self._vol is not None:
+        self._sherman_morrison = self._volume is not None and not ({"ksp_type", "pc_type"} & user)
+        if self._volume is not None:
             # rank-one update of the Jacobian: the operator is LRC(A, u, u), u = sqrt(2μ_V) ∂V/∂u.
             # Default: one exact Sherman–Morrison solve with the LU of A (_ShermanMorrison);
             # with a user-chosen KSP/PC (e.g. -shell_ksp_type gmres -shell_pc_type lu) the LU of
@@ -252,7 +247,7 @@ class KoiterShell:
             defaults.update({"ksp_type": "gmres", "ksp_rtol": 1e-12, "ksp_atol": 1e-14, "ksp_max_it": 20})
         defaults.update(self.opt.petsc_options)
         self.snes.setFunction(weak_callback(self._residual), self.b)
-        if self._vol is not None:
+        if self._volume is not None:
             self._g_mat = PETSc.Mat().createDense([self.b.getSizes(), 1], comm=comm)
             self._g_mat.setUp()
             self._g_mat.assemble()
@@ -312,22 +307,14 @@ class KoiterShell:
         with b.localForm() as bl:
             bl.set(0.0)
         fem_petsc.assemble_vector(b, self._R)
-        if self._vol is not None:
-            self._volume_gradient()
-            b.axpy(2 * self.mu_V * (self.volume() - self.V_bar), self._g)
+        if self._volume is not None:
+            self._volume.add_residual(b)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         lf = float(self.load_factor.value)
         arr = b.getArray()
         for dofs, f in self._point_loads:
             arr[dofs] -= lf * f
         fem_petsc.set_bc(b, self.bcs, x, -1.0)
-
-    def _volume_gradient(self):
-        with self._g.localForm() as gl:
-            gl.set(0.0)
-        fem_petsc.assemble_vector(self._g, self._dvol)
-        self._g.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fem_petsc.set_bc(self._g, self.bcs, alpha=0.0)
 
     @property
     def split_ground(self) -> bool:
@@ -360,29 +347,19 @@ class KoiterShell:
         self.assign(x)
         self.A.zeroEntries()
         fem_petsc.assemble_matrix(self.A, self._J, self.bcs)
-        if self._vol is not None:
-            # 2μ_V (V - V̄) d²V into the sparse part, 2μ_V g gᵀ as the low-rank part
-            self._d2 = getattr(self, "_d2", None) or fem_petsc.create_matrix(self._d2vol)
-            self._d2.zeroEntries()
-            fem_petsc.assemble_matrix(self._d2, self._d2vol, self.bcs, diag=0.0)
-            self._d2.assemble()
+        if self._volume is not None:  # 2μ_V (V - V̄) d²V into the sparse part (the rank-one part below)
+            self._volume.assemble_second_derivative()
         self.A.assemble()
-        if self._vol is not None:
-            self.A.axpy(2 * self.mu_V * (self.volume() - self.V_bar), self._d2)
+        if self._volume is not None:
+            self._volume.add_sparse_part(self.A)
         if self._J_ground is not None:
             if self._A_body is None:
                 self._A_body = self.A.duplicate(copy=True)
             else:
                 self.A.copy(self._A_body, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             self._add_ground(self._A_body, -1.0)
-        if self._vol is not None:
-            self._volume_gradient()
-            col = self._g_mat.getDenseColumnVec(0)
-            self._g.copy(col)
-            col.scale(np.sqrt(2 * self.mu_V))  # J = A + U Uᵀ with U = sqrt(2μ_V) ∂V/∂u
-            self._u_lrc = col.copy()
-            self._g_mat.restoreDenseColumnVec(0)
-            self._g_mat.assemble()
+        if self._volume is not None:
+            self._volume.set_low_rank(self._g_mat)  # J = A + U Uᵀ with U = sqrt(2μ_V) ∂V/∂u
             self.J_op.setLRCMats(self.A, self._g_mat, None, self._g_mat)
         self.jacobian_assemblies += 1
 
@@ -430,8 +407,8 @@ class KoiterShell:
 
     def energy_value(self) -> float:
         e = self.mesh.comm.allreduce(fem.assemble_scalar(self._E))
-        if self._vol is not None:
-            e += self.mu_V * (self.volume() - self.V_bar) ** 2
+        if self._volume is not None:
+            e += self._volume.energy()
         return e
 
     def stored_energy(self) -> float:
@@ -526,14 +503,14 @@ class _ShermanMorrison:
                                                "pc_factor_mat_solver_type": "mumps"})
         self.inner.setOperators(P)
         self.inner.setUp()
-        u = self.sh._u_lrc
+        u = self.sh._volume.factor
         self.w = u.duplicate()
         self.inner.solve(u, self.w)
         self.denom = 1.0 + u.dot(self.w)
 
     def apply(self, pc, x, y):
         self.inner.solve(x, y)
-        y.axpy(-self.sh._u_lrc.dot(y) / self.denom, self.w)
+        y.axpy(-self.sh._volume.factor.dot(y) / self.denom, self.w)
 
 
 def pin_points(V, pins) -> list:
