@@ -358,7 +358,7 @@ def _rate_integrals(form: str, comm, nsteps: int = 4) -> tuple[float, list[float
 @SECOND
 def test_conservative_wave_form_keeps_the_rate_integral(comm):
     """On the moving surface the material form J c_tt drains ∫ c_t dA by ∫ c_t ∂_t(dA) (the ascidian's
-    cap turns c < 0 and buckles: README); the conservative form (1/J) ∂_t(J c_t) keeps it, up to
+    cap turns c < 0 and buckles: docs/results.md); the conservative form (1/J) ∂_t(J c_t) keeps it, up to
     Crank–Nicolson's damping factor per step. Measured here (1 and 2 ranks alike): material −1.9 … −3.0 %
     per step, conservative ≤ 2e-13."""
     ad, material = _rate_integrals("material", comm)

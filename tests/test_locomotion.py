@@ -71,7 +71,7 @@ def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
 def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
     """The default chord on the ground ("split": the shell's Jacobian kept, the contact and
     friction part refreshed at every iteration) against the kept LU alone ("kept"): the same
-    trajectory within the shell tolerance (benchmark: README, Walking)."""
+    trajectory within the shell tolerance (benchmark: docs/results.md, Walking)."""
     from shellwave.driver.coupled import run_coupled
     comm = MPI.COMM_WORLD
     base = tmp_path_factory.mktemp("kept") if comm.rank == 0 else None
@@ -121,7 +121,7 @@ def test_prism_settles_under_its_weight(tmp_path_factory):
 def test_prism_scene_stands_at_its_defaults(tmp_path_factory):
     """The scene's Y = 100 (ρgL³/D = 11): the prism settles and carries its weight
     on the ground, its elements far from crushed (at Y = 1 an end wall's element folds during the
-    first pulse, README "Walking"). Same mesh and terms as the test above: no new compile."""
+    first pulse, docs/results.md "Walking"). Same mesh and terms as the test above: no new compile."""
     from pathlib import Path
     from shellwave.driver.coupled import run_coupled
     comm = MPI.COMM_WORLD

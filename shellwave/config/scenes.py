@@ -449,7 +449,7 @@ BUILTIN["starfish"] = _scene(
 BUILTIN["ascidian"] = _scene(
     "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
     "h/R = 0.05), one crossing; in docs/model.md's material form the shell buckles off axis at t ≈ 1.1 and "
-    "the run stops at t ≈ 2.2 where elements fold (README 'Coupled runs'); coupling.mode=insensitive "
+    "the run stops at t ≈ 2.2 where elements fold (docs/results.md 'Coupled runs'); coupling.mode=insensitive "
     "runs the crossing", _OOCYTE,
     shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0, "viscosity": 1e-3})
 
@@ -507,7 +507,7 @@ for _mode in ("sensitive", "insensitive"):
         chemistry={"origin": "vertex"},
         ground={"normal": [0.0, 1.0, 0.0]},
         # Y = 100: the paper does not give Y; at Y = 1 (ρgL³/D ≈ 1100) the first pulse crushes
-        # an end wall until an element folds (README "Walking"); viscosity 1e-3 Yh/ℓ² keeps the
+        # an end wall until an element folds (docs/results.md "Walking"); viscosity 1e-3 Yh/ℓ² keeps the
         # absolute η of 0.1 at Y = 1 (0.1 at Y = 100 let the viscous force carry part of the
         # weight: docs/notes-runs.md)
         shell={"Y": 100.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.001,
