@@ -143,7 +143,7 @@ class CoupledShell:
                       "slow_chords": 0, "ground_solves": 0, "unsynced_outputs": 0}
         # which attempts a shell solve makes (chord, fresh Jacobian, Newton, relaxation)
         self.ladder = ShellSolveLadder(self.shell, self.opt, self.stats, clock=lambda: self.t,
-                                       newton_linesearch=newton_ls, length=length)
+                                       newton_linesearch=newton_ls)
         self.controller = None
         self.level = 0              # adaptive mode: the next substep is dt/2^level
         if self.opt.adaptive_tol is not None:

@@ -55,7 +55,8 @@ from shellwave.errors import InputError, Interrupted, SolverError
 from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
 from shellwave.driver.io import FieldWriter, prepare_output_dir, write_csv, write_json
 from shellwave.config.scenes import Scene, step_count
-from shellwave.physics.volume import penalty_unit, viscosity_unit
+from shellwave.physics.loads import viscosity_unit
+from shellwave.physics.volume import penalty_unit
 from shellwave.physics.koiter import Material
 from shellwave.solvers.shell import ShellOptions, pin_points, rigid_pins
 from shellwave.driver.build import Phases, cell_size, build_model, build_surface, end_time, released_solvers

@@ -38,3 +38,8 @@ def edge_moment(mesh, N, u_ref, m, axis, factor, ds):
 def viscous_increment(u, u_prev, eta, dx):
     """η/2 ∫ |u − uⁿ|² dω₀ (η: viscosity over the step): one overdamped step per solve."""
     return 0.5 * eta * ufl.dot(u - u_prev, u - u_prev) * dx
+
+
+def viscosity_unit(Y: float, h: float, length: float) -> float:
+    """Y h / ℓ²: the unit of a scene's viscosity η/Δt."""
+    return Y * h / length**2

@@ -21,7 +21,3 @@ def penalty_unit(Y: float, h: float, length: float) -> float:
     """Y h / ℓ⁴: the unit of a scene's μ_V (the paper's table values go in as they are)."""
     return Y * h / length**4
 
-
-def viscosity_unit(Y: float, h: float, length: float) -> float:
-    """Y h / ℓ²: the unit of a scene's viscosity η/Δt."""
-    return Y * h / length**2

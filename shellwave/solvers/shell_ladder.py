@@ -41,9 +41,8 @@ class ShellSolveLadder:
     ``stats``: the run's counters, updated in place; ``clock``: the current time (for messages).
     """
 
-    def __init__(self, shell, opt, stats: dict, *, clock, newton_linesearch: str | None, length: float):
+    def __init__(self, shell, opt, stats: dict, *, clock, newton_linesearch: str | None):
         self.shell, self.opt, self.stats, self._clock = shell, opt, stats, clock
-        self.mesh, self.length = shell.mesh, length
         self._newton_ls = newton_linesearch
         self._refresh = True
         self._skip_fresh = self._fresh_backoff = 0
