@@ -15,3 +15,7 @@ class SolverError(ShellwaveError, RuntimeError):
 
 class Interrupted(ShellwaveError):
     """SIGINT/SIGTERM stopped a run between steps; its files are closed and a checkpoint kept."""
+
+
+class OutputError(ShellwaveError, OSError):
+    """Output could not be written (disk full, no permission); the message names the file."""

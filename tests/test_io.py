@@ -34,7 +34,7 @@ def test_field_writer_interpolates_to_geometry_degree_and_refuses_nan(sphere_p2,
     """A P1 field on the P2 sphere is written at the geometry's degree: one value per geometry
     node (not per vertex), equal to x at the vertices and to the P1 interpolant (the mean of
     the edge's ends, off the curved surface) at the edge nodes."""
-    import h5py
+    from shellwave.driver.io import read_series
     mesh = sphere_p2.mesh
     V = fem.functionspace(mesh, ("Lagrange", 1))
     f = fem.Function(V, name="c")
@@ -47,10 +47,8 @@ def test_field_writer_interpolates_to_geometry_degree_and_refuses_nan(sphere_p2,
         w.write(1.0)
     w.close()
     mesh.comm.barrier()
-    with h5py.File(shared_tmp / "f.h5", "r") as h:
-        X = h["Mesh/mesh/geometry"][:]
-        assert list(h["Function/c"]) == ["0"]                  # the refused write left nothing
-        c = h["Function/c/0"][:].ravel()
+    X, times, (c,) = read_series(shared_tmp / "f.xdmf", "c")
+    assert times == [0.0]                                       # the refused write left nothing
     nodes, vertices = mesh.geometry.index_map().size_global, mesh.topology.index_map(0).size_global
     assert len(X) == len(c) == nodes > vertices
     off = np.abs(c - X[:, 0])

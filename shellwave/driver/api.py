@@ -28,12 +28,10 @@ class Run:
     def fields(self, name: str = "c") -> tuple[np.ndarray, list[float], list[np.ndarray]]:
         """(node coordinates, output times, values at each time) of one written field (``c``,
         the second chemical field ``v``/``w``, or the displacement ``u``)."""
-        h5 = self.path / "fields.h5"
-        if not h5.is_file():
-            raise InputError(f"{h5}: no field output (output.xdmf = false?)")
-        X, times, values = io.read_series(h5, name)
-        # a scalar field is stored as one column
-        return X, times, [v[:, 0] if v.ndim == 2 and v.shape[1] == 1 else v for v in values]
+        index = self.path / "fields.xdmf"
+        if not index.is_file():
+            raise InputError(f"{index}: no field output (output.xdmf = false?)")
+        return io.read_series(index, name)  # a scalar field: one value per node, a vector: one row
 
     def last(self, name: str = "c") -> np.ndarray:
         """The values of ``name`` at the last output time, one per written node (a vector field:

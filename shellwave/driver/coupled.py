@@ -1,6 +1,7 @@
-"""Run a scene with an active shell: build only what it uses, advance, write, checkpoint.
+"""A run of a scene with an active shell: build only what it uses (the loop, checkpoints and
+shared output are :class:`shellwave.driver.loop.SceneRun`'s).
 
-Output folder (besides what shellwave.driver.rigid writes for rigid scenes):
+Output folder (besides what every run writes):
 
     fields.xdmf          c (and v/w, u if asked) at output times; u is the shell's equilibrium
                          for the written c (open in ParaView, "Warp By Vector" with u)
@@ -20,23 +21,15 @@ Output folder (besides what shellwave.driver.rigid writes for rigid scenes):
                          finished run writes one at its end, so it can be extended
                          (``--resume DIR --set time.t_end=T``; only the end time may change)
 
-A resumed run continues in the same folder and writes its fields to
-``fields-resume-NNNNNN.xdmf`` and its summary to ``summary-resume-NNNNNN.json`` when
-summary.json exists (nothing written before is replaced; the csv files are rewritten with
-all rows, the earlier ones unchanged).
+A resumed run continues in the same folder: the same fields.xdmf series, its own summary
+``summary-resume-NNNNNN.json`` beside summary.json, arrival.xdmf and the csv files rewritten
+for the whole run (the earlier rows unchanged).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
 import math
-import os
-import signal
-import threading
-import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -44,22 +37,21 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from shellwave.config import scenes as scenes_mod
-from shellwave.driver import shape
-from shellwave.physics.reaction_diffusion import gaussian_pulse
-from shellwave.physics.contact import Ground, resting_height
-from shellwave.driver.locomotion import HEADER, Tracker
+from shellwave.config.scenes import Scene
 from shellwave.coupling.splitting import CoupledShell, CouplingOptions
-from shellwave.driver.diagnostics import ArrivalTimes
-from shellwave.errors import InputError, Interrupted, SolverError
-from shellwave.geometry.geodesics import distance_function, origin_point, resolve_method
-from shellwave.driver.io import FieldWriter, prepare_output_dir, write_csv, write_json
-from shellwave.config.scenes import Scene, step_count
+from shellwave.driver import shape
+from shellwave.driver.build import build_model
+from shellwave.driver.locomotion import HEADER, Tracker
+from shellwave.driver.loop import SceneRun
+from shellwave.driver.io import write_csv
+from shellwave.errors import InputError
+from shellwave.physics.contact import Ground, resting_height
+from shellwave.physics.koiter import Material
 from shellwave.physics.loads import viscosity_unit
 from shellwave.physics.volume import penalty_unit
-from shellwave.physics.koiter import Material
 from shellwave.solvers.shell import ShellOptions, pin_points, rigid_pins
-from shellwave.driver.build import Phases, cell_size, build_model, build_surface, end_time, released_solvers
+
+__all__ = ["CoupledRun", "build_coupled", "run_coupled"]
 
 log = logging.getLogger("shellwave")
 
@@ -121,366 +113,205 @@ def active_terms(cs: CoupledShell) -> list[str]:
         if cs.opt.wave_form == "conservative" else [])
 
 
-@contextmanager
-def stop_requests():
-    """SIGINT/SIGTERM (Ctrl-C, a batch system's time limit) only ask the loop to stop after the
-    current step, so output files are closed and a checkpoint is written; a second signal
-    interrupts at once. Yields a callable: has any rank been asked to stop?"""
-    asked = [False]
-    if threading.current_thread() is not threading.main_thread():
-        yield lambda comm: False
-        return
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+class CoupledRun(SceneRun):
+    """The stepper is the :class:`CoupledShell`; besides the shared output: u (and p) in
+    fields.xdmf, shape.csv, kymograph.csv, locomotion.csv, the fold and symmetry watches."""
 
-    def handler(signum, frame):
-        if asked[0]:
-            raise KeyboardInterrupt
-        asked[0] = True
-        log.warning("%s: stopping after this step (a checkpoint is kept); signal again to abort",
-                    signal.Signals(signum).name)
-    for s in old:
-        signal.signal(s, handler)
-    try:
-        yield lambda comm: comm.allreduce(asked[0], op=MPI.LOR)  # all ranks stop at the same step
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    row_header = ["t", "max_c", "shell_iterations", "jacobian_refreshes"]
 
+    def build(self) -> CoupledShell:
+        if self.scene.shell is None:
+            raise InputError("--resume: the checkpointed scene has no shell")
+        PETSc.Log.begin()
+        self.lu_count0 = PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]  # the log spans a process's runs
+        cs = build_coupled(self.scene, self.surface)
+        comm, sc = self.comm, self.scene
+        self.X_nodes, _ = shape.owned_nodes(cs.shell.V)
+        self.centre_ref = shape.box_centre(self.X_nodes, comm) if sc.mesh.file else np.zeros(3)  # built-ins: at 0
+        self.nbins = max(16, int(math.pi * sc.length / sc.mesh.size))
+        self.shape_rows, self.kymo_rows = [], []
+        # the smallest signed area ratio seen at the output steps (< 0: an element folds; see KoiterShell.area_ratio)
+        self.area_min = {"ratio": np.inf, "t": None, "X": None}
+        self.sym_lost: dict = {}
+        self.tracker = None
+        self._its = 0
+        return cs
 
-# -- checkpoints -----------------------------------------------------------------------------
-def _node_hash(cs: CoupledShell) -> str:
-    X = cs.shell.V.tabulate_dof_coordinates()
-    return hashlib.sha1(np.round(X, 10).tobytes()).hexdigest()
+    @property
+    def cs(self) -> CoupledShell:
+        return self.stepper
 
+    def _watch_symmetry(self) -> bool:
+        """When the shape first stops being a surface of revolution about the origin's axis:
+        watched only where the reference shape is one (a sphere, not a cube) and no ground breaks it."""
+        X = self.X_nodes
+        return self.surface.closed and self.cs.shell.opt.ground is None and shape.symmetry_lost(
+            shape.axisymmetric_profile(X, X, self.p0, nbins=self.nbins, comm=self.comm, centre_ref=self.centre_ref),
+            limit=0.1 * shape.ASYMMETRY_LIMIT) is None
 
-def save_checkpoint(outdir: Path, cs: CoupledShell, arrival: ArrivalTimes, meta: dict, comm) -> None:
-    ck = outdir / "checkpoint"
-    if comm.rank == 0:
-        ck.mkdir(exist_ok=True)
-    comm.barrier()
-    snap = cs.snapshot()
-    arrays = {"c": snap["chem"]["c"], "second": snap["chem"]["second"], "u": snap["u"], "u_old": snap["u_old"],
-              "arr_crossing": arrival.crossing, "arr_peak": arrival.peak, "arr_peak_value": arrival.peak_value,
-              "arr_t": np.array(arrival.history[0]), "arr_c": np.array(arrival.history[1])}
-    if snap["c_old"] is not None:
-        arrays["c_old"] = snap["c_old"]
-    if "u_prev" in snap:
-        arrays["u_prev"] = snap["u_prev"]
-    for k, v in snap["chem"]["history"].items():
-        arrays[f"hist_{k}"] = np.asarray(v)
-    steps = {"dt_old": snap["dt_old"], "h_chem": snap["h_chem"]}
-    if cs.controller is not None:  # the adaptive step's history, so a resumed run takes the same substeps
-        ctl = cs.controller.state()
-        arrays.update({f"ctl_{i}": a for i, a in enumerate(ctl["states"])})
-        steps.update({"level": cs.level, "ctl_times": ctl["times"]})
-    tmp = ck / f"rank{comm.rank}.tmp.npz"
-    np.savez(tmp, node_hash=np.array(_node_hash(cs)), **arrays)
-    os.replace(tmp, ck / f"rank{comm.rank}.npz")
-    comm.barrier()  # meta.json marks a complete checkpoint: written after every rank's arrays
-    write_json(comm, ck / "meta.json", {**meta, "t": snap["chem"]["t"], "ranks": comm.size,
-                                        "stats": cs.stats, "steps_state": steps})
+    def _tracker(self) -> Tracker | None:
+        ch = self.scene.chemistry
+        if self.cs.shell.opt.ground is None:
+            return None
+        return Tracker(self.cs, self.p0, self.scene.length, ch.threshold * ch.C0, self.comm)
 
+    def start(self) -> None:
+        _perturb(self.cs, self.scene.shell.perturbation, self.scene.length)
+        self.cs.start(steps=self.scene.coupling.start_steps)
+        self.watch_symmetry = self._watch_symmetry()
+        self.tracker = self._tracker()  # distances from the settled state
 
-def load_checkpoint(resume: Path, comm) -> tuple[dict, dict]:
-    ck = Path(resume) / "checkpoint"
-    meta_p = ck / "meta.json"
-    if not meta_p.is_file():
-        raise InputError(f"--resume: '{resume}' has no checkpoint (checkpoint/meta.json)")
-    meta = json.loads(meta_p.read_text())
-    if meta["ranks"] != comm.size:
-        raise InputError(f"--resume: the checkpoint was written by {meta['ranks']} rank(s); "
-                         f"resume with mpiexec -n {meta['ranks']}")
-    data = dict(np.load(ck / f"rank{comm.rank}.npz"))
-    return meta, data
+    def step(self) -> None:
+        its0 = self.cs.stats["shell_iterations"]
+        self.cs.step()
+        self._its = self.cs.stats["shell_iterations"] - its0
 
+    def row(self) -> list[float]:
+        return [self.cs.t, float(self.chem.c.x.petsc_vec.max()[1]), self._its, self.cs.stats["jacobian_refreshes"]]
 
-def restore_checkpoint(cs: CoupledShell, arrival: ArrivalTimes, meta: dict, data: dict) -> None:
-    if str(data["node_hash"]) != _node_hash(cs):
-        raise InputError("--resume: the mesh partition differs from the checkpoint's (same scene and ranks needed)")
-    hist = {k[5:]: data[k] for k in data if k.startswith("hist_")}
-    snap = {"chem": {"c": data["c"], "second": data["second"], "t": meta["t"], "history": hist},
-            "u": data["u"], "u_old": data["u_old"], "c_old": data.get("c_old")}
-    st = meta.get("steps_state", {})
-    snap.update({"dt_old": st.get("dt_old"), "h_chem": st.get("h_chem")})
-    if "u_prev" in data:
-        snap["u_prev"] = data["u_prev"]
-    cs.restore(snap)
-    if cs.controller is not None and "ctl_times" in st:
-        times = st["ctl_times"]
-        cs.controller.set_state({"times": times, "states": [data[f"ctl_{i}"] for i in range(len(times))]})
-        cs.level = int(st["level"])
-    arrival.crossing[:], arrival.peak[:], arrival.peak_value[:] = data["arr_crossing"], data["arr_peak"], data["arr_peak_value"]
-    arrival.set_history(list(data["arr_t"]), list(data["arr_c"]))
-    for k, v in meta["stats"].items():
-        cs.stats[k] = v
+    def record(self, n: int) -> None:
+        super().record(n)
+        if self.tracker:
+            self.tracker.record(self.cs.t)
 
+    def written(self) -> list:
+        wanted, cs = self.scene.output.fields, self.cs
+        out = super().written()
+        if "u" in wanted:
+            out.append(cs.shell.u)
+        self.pressure = None
+        if "p" in wanted:
+            Vp = fem.functionspace(self.surface.mesh, ("Lagrange", 1))
+            p_fun = fem.Function(Vp, name="p")
+            self.pressure = (p_fun, fem.Expression(cs.shell.ground.pressure(cs.shell.u), Vp.element.interpolation_points))
+            out.append(p_fun)
+        return out
 
-# -- the run -----------------------------------------------------------------------------------
-def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=MPI.COMM_WORLD,
-                base: Path = Path("results"), resume=None, stop_after: int | None = None,
-                extend: list[str] | None = None) -> Path:
-    """``stop_after``: leave the loop after that many steps, as an interrupted run would
-    (the checkpoint is kept, summary and csv files are not written). ``extend``: with
-    ``resume``, new ``time.t_end=…`` / ``time.crossings=…`` (a finished run goes on)."""
-    with released_solvers() as hold:
-        return _run_coupled(scene, out, overwrite, comm, base, resume, stop_after, hold, extend)
-
-
-# the end, and solver choices that change the result only within the solver's tolerance
-EXTENDABLE = ("time.t_end", "time.crossings", "coupling.ground_jacobian")
-
-
-def _extended(data: dict, extend: list[str] | None) -> dict:
-    """The checkpointed scene with a new end time; any other change would make the resumed
-    run a different run than the one checkpointed."""
-    if not extend:
-        return data
-    keys = [item.split("=", 1)[0].strip() for item in extend]
-    for key in keys:
-        if key not in EXTENDABLE:
-            raise InputError(f"--resume: --set {key} cannot change on resume (allowed: {', '.join(EXTENDABLE)})")
-    return scenes_mod.apply_overrides(data, extend)
-
-
-def _check_extends(meta: dict, t_end: float, nsteps: int) -> None:
-    if nsteps <= meta["step"]:
-        raise InputError(f"time.t_end: the checkpoint is at t={meta['t']:.6g} (step {meta['step']}), the run ends at "
-                         f"t={t_end:.6g}; extend it with --set time.t_end=T, T > {meta['t']:.6g}")
-
-
-def _run_coupled(scene: Scene | None, out, overwrite: bool, comm, base: Path, resume, stop_after: int | None,
-                 hold, extend: list[str] | None = None) -> Path:
-    wall0 = time.perf_counter()
-    PETSc.Log.begin()
-    lu_count0 = PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]  # the log spans a process's runs
-    phases = Phases()
-    meta = data = None
-    if resume is not None:
-        meta, data = load_checkpoint(Path(resume), comm)
-        scene = scenes_mod.from_dict(_extended(meta["scene"], extend))
-        if scene.time.crossings == 0:  # before the set-up: a finished run resumed as it is fails at once
-            _check_extends(meta, scene.time.t_end, step_count(scene.time.t_end, scene.time.dt))
-        outdir = Path(resume)
-    else:
-        outdir = prepare_output_dir(comm, out, base / scene.name, overwrite)
-    if scene.shell is None:
-        raise InputError("--resume: the checkpointed scene has no shell")
-
-    t0 = time.perf_counter()
-    surface = build_surface(scene, comm)
-    hold(surface.mesh)
-    phases.add("mesh", time.perf_counter() - t0)
-    ch = scene.chemistry
-    p0 = origin_point(surface, ch.origin)
-    method = resolve_method(surface, ch.distance)
-    dist = distance_function(surface, p0, method)
-
-    t0 = time.perf_counter()
-    cs = build_coupled(scene, surface)
-    phases.add("setup", time.perf_counter() - t0)
-    model = cs.model
-    gamma = model.gamma
-    c0, v0 = gaussian_pulse(dist, sigma=ch.sigma, C0=ch.C0, gamma=gamma if model.name == "telegraph" else None)
-    cs.chem.set_initial(c0, v0)
-
-    X_nodes, _ = shape.owned_nodes(cs.shell.V)
-    t_end = end_time(scene, dist, cs.chem.V)
-    dt = scene.time.dt
-    nsteps = step_count(t_end, dt)
-    if meta is not None and scene.time.crossings:  # t_end scenes were checked before the set-up
-        _check_extends(meta, t_end, nsteps)
-    arrival = ArrivalTimes(cs.chem.V, ch.threshold * ch.C0)
-    closed = surface.closed
-    centre_ref = shape.box_centre(X_nodes, comm) if scene.mesh.file else np.zeros(3)  # built-ins: centred at 0
-    nbins = max(16, int(math.pi * scene.length / scene.mesh.size))
-    rows, shape_rows, kymo_rows = [], [], []
-    step0 = 0
-    if meta is None:
-        t0 = time.perf_counter()
-        _perturb(cs, scene.shell.perturbation, scene.length)
-        cs.start(steps=scene.coupling.start_steps)
-        phases.add("start", time.perf_counter() - t0)
-        arrival.update(0.0, cs.chem.c.x.array)
-        rows.append([0.0, float(cs.chem.c.x.petsc_vec.max()[1]), 0, 0])
-        fields_name = "fields.xdmf"
-    else:
-        restore_checkpoint(cs, arrival, meta, data)
-        step0, rows, shape_rows, kymo_rows = meta["step"], meta["rows"], meta["shape_rows"], meta["kymo_rows"]
-        fields_name = f"fields-resume-{step0:06d}.xdmf"
-        log.info("resuming %s at step %d, t=%.6g", outdir, step0, meta["t"])
-
-    wanted = scene.output.fields
-    written = [f for f in (cs.chem.c, cs.chem.second) if f.name in wanted]
-    if "u" in wanted:
-        written.append(cs.shell.u)
-    pressure = None
-    if "p" in wanted:
-        Vp = fem.functionspace(surface.mesh, ("Lagrange", 1))
-        p_fun = fem.Function(Vp, name="p")
-        p_expr = fem.Expression(cs.shell.ground.pressure(cs.shell.u), Vp.element.interpolation_points)
-        pressure = (p_fun, p_expr)
-        written.append(p_fun)
-    writer = FieldWriter(outdir / fields_name, surface.mesh, written) if scene.output.xdmf else None
-
-    # the smallest signed area ratio seen at the output steps (< 0: an element folds; see KoiterShell.area_ratio)
-    area_min = dict(meta["area_min"]) if meta is not None and "area_min" in meta else {"ratio": np.inf, "t": None, "X": None}
-    # when the shape first stops being a surface of revolution about the origin's axis; watched
-    # only where the reference shape is one (a sphere, not a cube) and no ground breaks it
-    watch_symmetry = closed and cs.shell.opt.ground is None and shape.symmetry_lost(
-        shape.axisymmetric_profile(X_nodes, X_nodes, p0, nbins=nbins, comm=comm, centre_ref=centre_ref),
-        limit=0.1 * shape.ASYMMETRY_LIMIT) is None
-    sym_lost = (meta.get("symmetry_lost") if meta is not None else None) or {}
-
-    def output(n: int, t: float) -> None:
-        t1 = time.perf_counter()
+    def output(self, n: int) -> None:
+        cs, comm, t = self.cs, self.comm, self.cs.t
         with cs.synced():
-            if pressure is not None:
-                pressure[0].interpolate(pressure[1])
-            if writer:
-                writer.write(t)
+            if self.pressure is not None:
+                self.pressure[0].interpolate(self.pressure[1])
+            super().output(n)
             X, x = shape.owned_nodes(cs.shell.V, cs.shell.u)
             umax = comm.allreduce(float(np.abs(cs.shell.u.x.array).max(initial=0.0)), op=MPI.MAX)
             vol = cs.shell.volume() / cs.shell.V_bar - 1.0 if cs.shell.has_volume else float("nan")
             cen = shape.centroid(x, comm)
-            prof = shape.axisymmetric_profile(X, x, p0, nbins=nbins, comm=comm, centre_ref=centre_ref) if closed else None
+            prof = shape.axisymmetric_profile(X, x, self.p0, nbins=self.nbins, comm=comm,
+                                              centre_ref=self.centre_ref) if self.surface.closed else None
             spread = float(np.nanmax(prof["r_spread"])) if prof is not None else float("nan")
-            lost = shape.symmetry_lost(prof) if watch_symmetry and not sym_lost else None
+            lost = shape.symmetry_lost(prof) if self.watch_symmetry and not self.sym_lost else None
             if lost:
-                sym_lost.update(t=t, deviation=lost[0], theta=lost[1])
+                self.sym_lost.update(t=t, deviation=lost[0], theta=lost[1])
                 log.warning("t=%.6g: the shape is no longer axisymmetric about the origin's axis (a node %.3g × "
                             "the reference radius off the meridian profile at θ=%.3g rad); kymograph.csv from here "
                             "averages different meridians", t, lost[0], lost[1])
-            shape_rows.append([t, cs.chem.total(), vol, *cen.tolist(), umax, spread])
-            if prof is not None and surface.kind in ("sphere", "ellipsoid"):
-                kymo_rows.append([t, *shape.mean_curvature_radius(prof["rho"], prof["z"]).tolist()])
+            self.shape_rows.append([t, cs.chem.total(), vol, *cen.tolist(), umax, spread])
+            if prof is not None and self.surface.kind in ("sphere", "ellipsoid"):
+                self.kymo_rows.append([t, *shape.mean_curvature_radius(prof["rho"], prof["z"]).tolist()])
             ratio, at = cs.shell.area_ratio()
-            if ratio < area_min["ratio"]:
-                if ratio < 0.25 <= area_min["ratio"]:
+            if ratio < self.area_min["ratio"]:
+                if ratio < 0.25 <= self.area_min["ratio"]:
                     log.warning("t=%.6g%s", t, cs.shell.fold_note(measured=(ratio, at)))
-                area_min.update(ratio=ratio, t=t, X=at.tolist())
-        phases.add("output", time.perf_counter() - t1)
+                self.area_min.update(ratio=ratio, t=t, X=at.tolist())
 
-    def meta_now(n: int) -> dict:
-        return {"scene": scene.as_dict(), "step": n, "rows": rows, "shape_rows": shape_rows, "kymo_rows": kymo_rows,
-                "loco_rows": tracker.rows if tracker else [], "area_min": area_min,
-                "symmetry_lost": sym_lost}
+    def progress(self) -> str:
+        cs = self.cs
+        sub = "" if cs.controller is None else \
+            f"  substeps {cs.stats['substeps']} (next dt {self.scene.time.dt / 2**cs.level:.3g})"
+        return f"  max c={self.rows[-1][1]:.3g}  shell its {self.rows[-1][2]}{sub}"
 
-    tracker = None
-    if cs.shell.opt.ground is not None:
-        tracker = Tracker(cs, p0, scene.length, ch.threshold * ch.C0, comm)
-        if meta is None:
-            tracker.record(0.0)
-        else:
-            tracker.rows = meta["loco_rows"]
-            tracker.c_ref = np.array(tracker.rows[0][1:4])
-    if meta is None:
-        output(0, 0.0)
-    log.info("%s: %d steps of dt=%g (t_end=%.5g) on %d cells, chemistry %d dofs, shell %d dofs, %d rank(s) -> %s",
-             scene.name, nsteps, dt, t_end, surface.mesh.topology.index_map(2).size_global, cs.chem.num_dofs,
-             cs.shell.V.dofmap.index_map.size_global * 3, comm.size, outdir)
-    every, ck_every = scene.output.every, scene.time.checkpoint_every
-    t_loop, report = time.perf_counter(), max(1, (nsteps - step0) // 20)
-    n = good = step0
-    with stop_requests() as stop_asked:
-        try:
-            for n in range(step0 + 1, nsteps + 1):
-                its0 = cs.stats["shell_iterations"]
-                cs.step()
-                good = n  # a failure from here on (output, diagnostics) leaves cs at step n
-                t1 = time.perf_counter()
-                arrival.update(cs.t, cs.chem.c.x.array)
-                if tracker:
-                    tracker.record(cs.t)
-                rows.append([cs.t, float(cs.chem.c.x.petsc_vec.max()[1]), cs.stats["shell_iterations"] - its0,
-                             cs.stats["jacobian_refreshes"]])
-                phases.add("diagnostics", time.perf_counter() - t1)
-                if n % every == 0 or n == nsteps:
-                    output(n, cs.t)
-                if ck_every and n % ck_every == 0:
-                    t1 = time.perf_counter()
-                    save_checkpoint(outdir, cs, arrival, meta_now(n), comm)
-                    phases.add("checkpoint", time.perf_counter() - t1)
-                if (n - step0) % report == 0 or n == nsteps:
-                    el = time.perf_counter() - t_loop
-                    sub = "" if cs.controller is None else f"  substeps {cs.stats['substeps']} (next dt {dt / 2**cs.level:.3g})"
-                    log.info("step %d/%d  t=%.4g  max c=%.3g  shell its %d%s  elapsed %.0fs  ETA %.0fs", n, nsteps, cs.t,
-                             rows[-1][1], rows[-1][2], sub, el, el / (n - step0) * (nsteps - n))
-                if stop_after is not None and n - step0 >= stop_after:
-                    if writer:
-                        writer.close()
-                    return outdir
-                if n < nsteps and stop_asked(comm):
-                    save_checkpoint(outdir, cs, arrival, meta_now(n), comm)
-                    if writer:
-                        writer.close()
-                    raise Interrupted(f"stopped by a signal after step {n} (t={cs.t:.6g}); files closed, "
-                                      f"continue with: shellwave run --resume {outdir}")
-        except SolverError as e:
-            # cs holds the last good state (a failed step is restored): keep it resumable
-            save_checkpoint(outdir, cs, arrival, meta_now(good), comm)
-            if writer:
-                writer.close()
-            raise SolverError(f"{e}; last good state (step {good}) saved in {outdir}/checkpoint") from None
-    loop_wall = time.perf_counter() - t_loop
-    if ck_every and nsteps % ck_every:  # a finished run can always be extended (--resume DIR --set time.t_end=T)
-        t1 = time.perf_counter()
-        save_checkpoint(outdir, cs, arrival, meta_now(nsteps), comm)
-        phases.add("checkpoint", time.perf_counter() - t1)
+    def describe(self) -> str:
+        return f"chemistry {self.chem.num_dofs} dofs, shell {self.cs.shell.V.dofmap.index_map.size_global * 3} dofs"
 
-    t1 = time.perf_counter()
-    if writer:
-        writer.close()
-    arr_writer = FieldWriter(outdir / ("arrival.xdmf" if meta is None else f"arrival-resume-{step0:06d}.xdmf"),
-                             surface.mesh, list(arrival.as_functions()))
-    arr_writer.write(cs.t)
-    arr_writer.close()
-    write_csv(comm, outdir / "diagnostics.csv", ["t", "max_c", "shell_iterations", "jacobian_refreshes"], rows)
-    write_csv(comm, outdir / "shape.csv", ["t", "total_c", "volume_rel_error", "cx", "cy", "cz", "max_abs_u",
-                                           "rotational_asymmetry"], shape_rows)
-    if tracker:
-        write_csv(comm, outdir / "locomotion.csv", HEADER, tracker.rows)
-    if kymo_rows:
-        th = (np.arange(nbins) + 0.5) * math.pi / nbins
-        write_csv(comm, outdir / "kymograph.csv", ["t", *[f"theta={v:.5f}" for v in th]], kymo_rows)
-    phases.add("output", time.perf_counter() - t1)
+    # -- checkpoints --------------------------------------------------------------------
+    def spaces(self) -> dict:
+        return {**super().spaces(), "shell": (self.cs.shell.V, (3,))}
 
-    pt = cs.phase_times(comm)
-    steps_run = max(1, nsteps - step0)
-    vols = [r[2] for r in shape_rows if np.isfinite(r[2])]
-    summary = {
-        "scene": scene.as_dict(),
-        "mesh": {"kind": surface.kind, "params": surface.params, "cells": surface.mesh.topology.index_map(2).size_global,
-                 "h_max": cell_size(surface.mesh, comm, max), "h_min": cell_size(surface.mesh, comm, min)},
-        "chemistry": {"model": model.name, "scheme": cs.chem.scheme, "degree": cs.chem.degree, "dofs": cs.chem.num_dofs,
-                      "origin": p0, "distance": method, "jacobian_assemblies": cs.chem.jacobian_assemblies},
-        "shell": {"dofs": cs.shell.V.dofmap.index_map.size_global * 3, "terms": cs.shell.terms, **cs.stats,
-                  "negative_curvature_steps": cs.shell.negative_curvature_steps,
-                  # work of the whole run (start and output solves included), machine-independent
-                  "residual_assemblies": cs.shell.counts["residual"], "jacobian_assemblies": cs.shell.counts["jacobian"],
-                  **({"ground_jacobian_assemblies": cs.shell.counts["ground_jacobian"]} if cs.shell.split_ground else {}),
-                  "lu_factorisations_all_solvers": int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"]
-                                                       - lu_count0),
-                  "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1),
-                  "min_area_ratio": area_min["ratio"] if np.isfinite(area_min["ratio"]) else None, "min_area_ratio_t": area_min["t"],
-                  "min_area_ratio_X": area_min["X"]},
-        "active_terms": active_terms(cs),
-        "ranks": comm.size, "steps": nsteps, "resumed_from_step": step0 if meta else None, "t_end": t_end,
-        "t_final": cs.t,
-        "wall_time": {**phases.reduced(comm), **{f"loop_{k}": v for k, v in pt.items()},
-                      "loop": loop_wall, "per_step": loop_wall / steps_run,
-                      "total": time.perf_counter() - wall0},
-        "diagnostics": {"max_c_final": rows[-1][1], "volume_rel_error_max": max((abs(v) for v in vols), default=None),
-                        "rotational_asymmetry_max": max((r[7] for r in shape_rows if np.isfinite(r[7])), default=None),
-                        "axisymmetry_lost": sym_lost or None,
-                        "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if kymo_rows else [])
-                        + (["locomotion.csv"] if tracker else [])},
-        "locomotion": tracker.summary() if tracker else None,
-        "outputs": {"fields": fields_name if writer else None, "arrival": "arrival.xdmf"},
-    }
-    # an interrupted run never wrote its summary: a resumed one writes it unless it exists
-    # (a fresh run, also one with overwrite, writes summary.json)
-    name = "summary.json" if meta is None or not (outdir / "summary.json").exists() else f"summary-resume-{step0:06d}.json"
-    write_json(comm, outdir / name, summary)
-    log.info("wrote %s in %.1fs (loop %.1fs, %.3gs/step)", outdir, time.perf_counter() - wall0, loop_wall,
-             loop_wall / steps_run)
-    return outdir
+    def records(self) -> dict:
+        return {"rows": self.rows, "shape_rows": self.shape_rows, "kymo_rows": self.kymo_rows,
+                "loco_rows": self.tracker.rows if self.tracker else [], "area_min": self.area_min,
+                "symmetry_lost": self.sym_lost, "stats": self.cs.stats}
+
+    def restore_records(self, meta: dict) -> None:
+        super().restore_records(meta)
+        self.shape_rows, self.kymo_rows = meta["shape_rows"], meta["kymo_rows"]
+        self.area_min = dict(meta["area_min"])
+        self.sym_lost = meta.get("symmetry_lost") or {}
+        self.cs.stats.update(meta["stats"])
+        self.watch_symmetry = self._watch_symmetry()
+        self.tracker = self._tracker()
+        if self.tracker:
+            self.tracker.rows = meta["loco_rows"]
+            self.tracker.c_ref = np.array(self.tracker.rows[0][1:4])
+
+    def snapshot(self) -> dict:
+        s = super().snapshot()
+        cs = self.cs
+        if cs.controller is not None:  # the adaptive step's history, so a resumed run takes the same substeps
+            ctl = cs.controller.state()  # states: owned c then owned second field, as (2, n) by node
+            s["controller"] = {"times": ctl["times"], "states": [a.reshape(2, -1) for a in ctl["states"]],
+                               "level": cs.level}
+        return s
+
+    def restore(self, state: dict) -> None:
+        super().restore(state)
+        cs = self.cs
+        if cs.controller is not None and "controller" in state:
+            ctl = state["controller"]
+            cs.controller.set_state({"times": ctl["times"], "states": [np.asarray(a).reshape(-1) for a in ctl["states"]]})
+            cs.level = int(ctl["level"])
+
+    # -- the end ------------------------------------------------------------------------
+    def write_tables(self) -> None:
+        comm, out = self.comm, self.outdir
+        write_csv(comm, out / "shape.csv", ["t", "total_c", "volume_rel_error", "cx", "cy", "cz", "max_abs_u",
+                                            "rotational_asymmetry"], self.shape_rows)
+        if self.tracker:
+            write_csv(comm, out / "locomotion.csv", HEADER, self.tracker.rows)
+        if self.kymo_rows:
+            th = (np.arange(self.nbins) + 0.5) * math.pi / self.nbins
+            write_csv(comm, out / "kymograph.csv", ["t", *[f"theta={v:.5f}" for v in th]], self.kymo_rows)
+
+    def summary_extra(self) -> dict:
+        cs, am = self.cs, self.area_min
+        vols = [r[2] for r in self.shape_rows if np.isfinite(r[2])]
+        lu = int(PETSc.Log.Event("MatLUFactorNum").getPerfInfo()["count"] - self.lu_count0)
+        return {
+            "shell": {"dofs": cs.shell.V.dofmap.index_map.size_global * 3, "terms": cs.shell.terms, **cs.stats,
+                      "negative_curvature_steps": cs.shell.negative_curvature_steps,
+                      # work of the whole run (start and output solves included), machine-independent
+                      "residual_assemblies": cs.shell.counts["residual"],
+                      "jacobian_assemblies": cs.shell.counts["jacobian"],
+                      **({"ground_jacobian_assemblies": cs.shell.counts["ground_jacobian"]} if cs.shell.split_ground
+                         else {}),
+                      "lu_factorisations_all_solvers": lu,
+                      "mean_iterations_per_solve": cs.stats["shell_iterations"] / max(cs.stats["shell_solves"], 1),
+                      "min_area_ratio": am["ratio"] if np.isfinite(am["ratio"]) else None, "min_area_ratio_t": am["t"],
+                      "min_area_ratio_X": am["X"]},
+            "active_terms": active_terms(cs),
+            "wall_time": {f"loop_{k}": v for k, v in cs.phase_times(self.comm).items()},
+            "diagnostics": {"max_c_final": self.rows[-1][1],
+                            "volume_rel_error_max": max((abs(v) for v in vols), default=None),
+                            "rotational_asymmetry_max": max((r[7] for r in self.shape_rows if np.isfinite(r[7])),
+                                                            default=None),
+                            "axisymmetry_lost": self.sym_lost or None,
+                            "csv": ["diagnostics.csv", "shape.csv"] + (["kymograph.csv"] if self.kymo_rows else [])
+                            + (["locomotion.csv"] if self.tracker else [])},
+            "locomotion": self.tracker.summary() if self.tracker else None,
+        }
+
+
+def run_coupled(scene: Scene | None, out=None, *, overwrite: bool = False, comm=MPI.COMM_WORLD,
+                base: Path = Path("results"), resume=None, stop_after: int | None = None,
+                extend: list[str] | None = None) -> Path:
+    """Run a coupled scene (or resume the run in the folder ``resume``); the output folder.
+
+    ``stop_after``: leave the loop after that many steps, as an interrupted run would (a
+    checkpoint, the csv files and a summary with ``"stopped"`` are written). ``extend``: with
+    ``resume``, new ``time.t_end=…`` / ``time.crossings=…`` (a finished run goes on)."""
+    from shellwave.driver.dispatch import run
+    if resume is None and scene.shell is None:
+        raise InputError("run_coupled: the scene has no [shell] section")
+    return run(scene, out, overwrite=overwrite, comm=comm, base=base, resume=resume, extend=extend,
+               stop_after=stop_after)

@@ -1,15 +1,24 @@
-"""Run output: a folder per run with XDMF time series and a summary.json.
+"""Run output: a folder per run with XDMF files of its fields and a summary.json.
 
 Layout of a run folder::
 
-    fields.xdmf / fields.h5     time series of the run's fields (open in ParaView)
-    arrival.xdmf / arrival.h5   per-node first arrival times (crossing and peak)
+    fields.xdmf                 time series of the run's fields, one grid per output time with all
+                                of them (c, v/w, u, p); open in ParaView with the Xdmf3 reader
+    fields/mesh.h5              its mesh: /geometry (N, 3), /topology (M, 6) (Triangle_6 on P2 geometry)
+    fields/NNNNNN.h5            one file per output time: /c (N,), /u (N, 3), ... ; attribute t
+    arrival.xdmf / arrival.h5   one static grid: per-node first arrival times arrival_crossing and
+                                arrival_peak (NaN where the wave never arrived), mesh included
+    paraview-pipeline.py        written by ``shellwave paraview DIR``: the ParaView pipeline
     summary.json                parameters, mesh, dofs, ranks, wall time per phase, diagnostics
     diagnostics.csv             scalar time series (t, total concentration, ...)
 
-Fields are interpolated to the geometry degree because XDMFFile.write_function needs
-equal degrees. Nothing is ever overwritten silently: an existing non-empty folder is an
-error unless the caller asks for ``overwrite``.
+Values are at the geometry's nodes (a field of another degree is interpolated to it), nodes in
+the mesh's input order, so 1 and 2 ranks write equal files. Writing is crash-safe: after each
+output time a ``kill -9`` leaves a readable series of what was written (shellwave.driver.series,
+which writes and reads these files; ``read_series``, ``read_static``, ``read_mesh`` here too).
+A resumed run continues the same fields.xdmf (``FieldWriter(..., resume_at=t)``). A write that
+fails (a full disk) raises one OutputError naming the file. Nothing is ever overwritten
+silently: an existing non-empty folder is an error unless the caller asks for ``overwrite``.
 """
 
 from __future__ import annotations
@@ -20,11 +29,12 @@ import os
 from pathlib import Path
 
 import numpy as np
-from dolfinx import fem
-from dolfinx.io import XDMFFile
 from mpi4py import MPI
 
-from shellwave.errors import InputError, SolverError
+from shellwave.errors import InputError, OutputError
+from shellwave.driver.series import (FieldWriter, field_names, read_index, read_mesh, read_series,  # noqa: F401
+                                     read_static, write_static)
+from shellwave.driver.series import os_reason
 
 
 def next_free_dir(base: Path) -> Path:
@@ -64,8 +74,8 @@ def prepare_output_dir(comm: MPI.Comm, path: str | Path | None, default_base: Pa
                 err = f"--out: '{out}' is not empty; choose another folder or pass --overwrite"
         if err is None:
             try:
-                if not out.exists():
-                    CREATED.append(out)
+                # every folder mkdir will create, outermost first (results/ too): pop() removes the deepest
+                CREATED.extend(reversed([p for p in (out, *out.absolute().parents) if not p.exists()]))
                 out.mkdir(parents=True, exist_ok=True)
             except OSError as e:  # reported on every rank: the others wait in the bcast
                 err = f"--out: cannot create '{out}': {e.strerror}"
@@ -75,57 +85,38 @@ def prepare_output_dir(comm: MPI.Comm, path: str | Path | None, default_base: Pa
     return out
 
 
-def _geometry_space(f: fem.Function) -> fem.FunctionSpace:
-    mesh = f.function_space.mesh
-    shape = f.function_space.value_shape
-    return fem.functionspace(mesh, ("Lagrange", mesh.geometry.cmaps[0].degree, shape))
-
-
-class FieldWriter:
-    """XDMF time series of several Functions in one file, at the geometry degree."""
-
-    def __init__(self, path: Path, mesh, functions: list[fem.Function]):
-        self.file = XDMFFile(mesh.comm, str(path), "w")
-        self.file.write_mesh(mesh)
-        self.pairs = []
-        for f in functions:
-            space = _geometry_space(f)
-            if space.element == f.function_space.element:
-                self.pairs.append((f, f))
-            else:
-                g = fem.Function(space, name=f.name)
-                self.pairs.append((f, g))
-
-    def write(self, t: float) -> None:
-        comm = self.file.comm
-        for f, g in self.pairs:
-            if not comm.allreduce(bool(np.all(np.isfinite(f.x.array))), op=MPI.LAND):
-                raise SolverError(f"refusing to write non-finite values of '{f.name}' at t={t:.6g}")
-            if g is not f:
-                g.interpolate(f)
-            self.file.write_function(g, t)
-
-    def close(self) -> None:
-        self.file.close()
-
-
 def write_json(comm: MPI.Comm, path: Path, data: dict) -> None:
     """Rank 0 writes; collective, so the file exists on return on every rank (another rank
     reads summary.json right after a run)."""
+    err = None
     if comm.rank == 0:
         tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
-        os.replace(tmp, path)
-    comm.barrier()
+        try:
+            tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+            os.replace(tmp, path)
+        except OSError as e:
+            err = f"cannot write '{path}': {os_reason(e)}"
+    _raise_everywhere(comm, err)
 
 
 def write_csv(comm: MPI.Comm, path: Path, header: list[str], rows: list[list[float]]) -> None:
+    err = None
     if comm.rank == 0:
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            w.writerows(rows)
-    comm.barrier()
+        try:
+            with open(path, "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(header)
+                w.writerows(rows)
+        except OSError as e:
+            err = f"cannot write '{path}': {os_reason(e)}"
+    _raise_everywhere(comm, err)
+
+
+def _raise_everywhere(comm: MPI.Comm, err: str | None) -> None:
+    """Rank 0's output error on every rank (also the barrier the callers rely on)."""
+    err = comm.bcast(err, root=0)
+    if err:
+        raise OutputError(err)
 
 
 def _jsonable(o):
@@ -144,7 +135,13 @@ def read_summary(run: Path) -> dict:
     that part's), else summary.json."""
     run = Path(run)
     resumed = sorted(run.glob("summary-resume-[0-9]*.json"), key=lambda p: int(p.stem.rsplit("-", 1)[1]))
-    return json.loads((resumed[-1] if resumed else run / "summary.json").read_text())
+    path = resumed[-1] if resumed else run / "summary.json"
+    try:
+        return json.loads(path.read_text())
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({os_reason(e)})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
 
 
 # a 6-node triangle as XDMF's Triangle_6 stores it (vertices 0-2, then the midside nodes of
@@ -156,15 +153,3 @@ def linear_triangles(cells: np.ndarray) -> np.ndarray:
     """(k, 3) linear triangles of a written mesh's topology: 3-node cells as they are, 6-node
     cells each split into 4 at its midside nodes."""
     return cells[:, TRIANGLE6_SPLIT].reshape(-1, 3) if cells.shape[1] == 6 else cells[:, :3]
-
-
-def read_series(h5: Path, name: str) -> tuple[np.ndarray, list[float], list[np.ndarray]]:
-    """Node coordinates, times and values of one function of an XDMF/HDF5 time series
-    written by FieldWriter (serial reading, e.g. on rank 0 of a demo)."""
-    import h5py
-
-    with h5py.File(h5, "r") as f:
-        X = f["Mesh/mesh/geometry"][:]
-        g = f[f"Function/{name}"]
-        keys = sorted(g, key=lambda k: float(k.replace("_", ".")))
-        return X, [float(k.replace("_", ".")) for k in keys], [g[k][:] for k in keys]
