@@ -315,6 +315,12 @@ def test_triangle_estimate_matches_gmsh(sphere_p1):
         (("ellipsoid",), {"size": 0.2, "c": 0.0}, "c"),
         (("sphere",), {"size": 1e-5}, "size"),  # ~3e11 triangles: refused before gmsh starts
         (("sphere",), {"size": 5.0}, "size"),   # ~1 triangle: a mesh on which nothing means anything
+        (("sphere",), {"size": 1e300}, "size"),  # these three raised OverflowError (issue 30, 5)
+        (("sphere",), {"size": 0.2, "R": 1e300}, "R"),
+        (("cube",), {"size": 1e300, "L": 1e300}, "L"),
+        (("sphere",), {"size": 1e-300}, "size"),  # size ** 2 underflowed to a ZeroDivisionError
+        (("sphere",), {"size": 0.2, "R": 1e-300}, "R"),  # was "need size <= 0"
+        (("ellipsoid",), {"size": 0.001, "a": 0.005, "b": 0.005, "c": 0.004}, "c"),  # P2 off the surface
     ],
 )
 def test_invalid_arguments(args, kwargs, name):
@@ -569,3 +575,125 @@ def test_smallest_length_fills_in_the_defaults():
     assert meshes.smallest_length("ellipsoid", {"c": 0.2}) == 0.2
     assert meshes.smallest_length("annulus", {"Ri": 9.0}) == 1.0   # the width Ro − Ri
     assert meshes.smallest_length("cube", {"L": 3.0}) == 3.0
+
+
+@pytest.mark.parametrize("kind, geometry", [("roof", {}), ("hemisphere", {}), ("hemisphere", {"quarter": 1}),
+                                            ("cube", {"rounding": 0.2}), ("prism", {"rounding": 0.1})])
+def test_area_estimate_is_the_exact_area(kind, geometry):
+    """The estimate behind the size range and the sidecar check: the roof's was half of it,
+    the hemisphere's had no hole, the rounded cube's and prism's no rounding."""
+    p = meshes.check_params(kind, SIZE[kind], 1, geometry)
+    assert math.isclose(meshes.area(kind, p), _exact_area(kind, p), rel_tol=1e-12)
+
+
+def test_size_message_gives_the_range():
+    with pytest.raises(ValueError, match=r"^size=1e\+300 is too large for this sphere: about 0 triangles "
+                                         r"\(at least 16\); need 0.00311 <= size <= 1.35$"):
+        meshes.check_params("sphere", 1e300, 2, {})
+    lo, hi = meshes.size_range("sphere", {"R": 1.0})
+    meshes.check_params("sphere", lo, 2, {})  # the bounds themselves are allowed
+    meshes.check_params("sphere", hi, 2, {})
+
+
+@functools.cache
+def _small_sphere_file(folder: str) -> Path:
+    return meshes.write_msh("sphere", Path(folder) / "s.msh", size=0.6, order=1)
+
+
+def _write_gmsh(path: Path, build) -> Path:
+    """A foreign .msh made by ``build(gmsh)`` on rank 0, with a strip's sidecar."""
+    import json
+
+    if COMM.rank == 0:
+        with meshes._gmsh_model("test-foreign") as gmsh:
+            build(gmsh)
+            gmsh.write(str(path))
+        path.with_suffix(".json").write_text(json.dumps(
+            {"kind": "strip", "params": {"length": 1.0, "b": 1.0, "size": 0.3, "order": 1}, "closed": False,
+             "points": {}}))
+    COMM.barrier()
+    return path
+
+
+def _quads(gmsh):
+    gmsh.model.occ.addRectangle(0, 0, 0, 1, 1)
+    gmsh.model.occ.synchronize()
+    gmsh.option.setNumber("Mesh.MeshSizeMax", 0.3)
+    gmsh.model.mesh.setRecombine(2, 1)
+    gmsh.model.mesh.generate(2)
+
+
+def _three_sheets(gmsh):  # three squares on one edge: not a manifold
+    o = gmsh.model.occ
+    a, b, c = o.addRectangle(0, 0, 0, 1, 1), o.addRectangle(0, -1, 0, 1, 1), o.addRectangle(0, 0, 0, 1, 1)
+    o.rotate([(2, c)], 0, 0, 0, 1, 0, 0, -math.pi / 2)
+    o.fragment([(2, a)], [(2, b), (2, c)])
+    o.synchronize()
+    gmsh.option.setNumber("Mesh.MeshSizeMax", 0.3)
+    gmsh.model.mesh.generate(2)
+
+
+def _shared_folder(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("sidecar") if COMM.rank == 0 else None
+    return Path(COMM.bcast(str(p) if p else None, root=0))
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"kind": "torus"}, r"sidecar s.json is not shellwave mesh metadata: kind 'torus' is not one of"),
+    ({"kind": 3}, r"kind 3 is not one of"),
+    ({"params": {}}, r"params lacks R of a sphere"),
+    ({"params": "abc"}, r"params 'abc' is not a table of finite numbers"),
+    ({"params": {"R": -1.0}}, r"params: R=-1.0 is invalid for sphere"),
+    ({"points": {"pole": "x"}}, r"points is not a table of \[x, y, z\] points"),
+    ({"closed": False}, r"closed = False, but a sphere is closed"),
+    ({"edges": {"ends": 1}}, r"edges .* are not the edge groups of a sphere \(none\)"),
+    ({"kind": "strip", "params": {"length": 12.0, "b": 1.0}, "closed": False, "edges": {}},
+     r"edges \{\} are not the edge groups of a strip"),
+    ({"kind": "strip", "params": {"length": 12.0, "b": 1.0}, "closed": False,
+      "edges": {"clamped": 1, "free_end": 2, "sides": 3}}, r"is not a mesh shellwave can use: its sidecar says an open strip, but the mesh has no boundary"),
+    ({"params": {"R": 2.0}}, r"its area is 0.2\d+ × that of the sidecar's sphere \(R = 2\): the sidecar does not"),
+    ({"kind": "cube", "params": {"L": 1.0, "rounding": 0.0}, "points": {}}, r"its area is [12].\d+ × that of the sidecar's cube"),
+    ({"points": {"pole": [0, 0, 3]}}, r"its sidecar's point 'pole' \[0, 0, 3\] is 2 from the mesh"),
+    ({"params": {"R": 1.0, "order": 2}}, r"its cells are of order 1, its sidecar says order 2"),
+    ([], r"not shellwave mesh metadata: not a JSON object but list"),
+    (b"\xff\xfe", r"not shellwave mesh metadata \(UnicodeDecodeError"),
+])
+def test_sidecar_must_match_its_mesh(tmp_path_factory, change, match):
+    """A sidecar of another mesh gave a ValueError traceback or, worse, was believed (issue 30, 9).
+    check_msh (what a run calls before it creates its folder) and read_msh refuse it alike."""
+    import json
+    import shutil
+
+    src = _small_sphere_file(str(_shared_folder(tmp_path_factory)))
+    folder = _shared_folder(tmp_path_factory)
+    path = folder / "s.msh"
+    if COMM.rank == 0:
+        shutil.copy(src, path)
+        meta = json.loads(src.with_suffix(".json").read_text())
+        side = path.with_suffix(".json")
+        if isinstance(change, bytes):
+            side.write_bytes(change)
+        elif isinstance(change, dict):
+            side.write_text(json.dumps({**meta, **change}))
+        else:
+            side.write_text(json.dumps(change))
+    COMM.barrier()
+    meshes.check_msh(src)  # the original passes
+    for check in (meshes.check_msh, meshes.read_msh):
+        with pytest.raises(InputError, match=f"^mesh.file: '{path}'.*{match}") as e:
+            check(path)
+        assert "\n" not in str(e.value)
+
+
+@pytest.mark.parallel
+@pytest.mark.parametrize("build, match", [
+    (_quads, r"is not a mesh shellwave can use: it has Quadrilateral 4 elements; shellwave needs one kind of triangles"),
+    (_three_sheets, r"is not a mesh shellwave can use: it is not a manifold surface: \d+ edge\(s\) shared by more "
+                    r"than two triangles"),
+])
+def test_quad_and_non_manifold_files_refused(tmp_path_factory, build, match):
+    """Both were accepted without a word (issue 30, minor); the error reaches every rank."""
+    path = _write_gmsh(_shared_folder(tmp_path_factory) / "foreign.msh", build)
+    for check in (meshes.check_msh, meshes.read_msh):
+        with pytest.raises(InputError, match=f"^mesh.file: '{path}' {match}"):
+            check(path)

@@ -31,11 +31,15 @@ def test_builtin_scenes_validate():
     ("time.dt=nan", r"time.dt: must be finite"),
     ("chemistry.C0=1e300", r"chemistry.C0: 1e\+300 out of range; must be > 0.0 and <= 1000000.0"),
     ("time.dt=1e-300", r"time.dt: 1e-300 gives .* steps to t_end = .*, at most 1e\+07; raise time.dt"),
-    ("time.checkpoint_every=5", r"time.checkpoint_every: checkpoints .* are for coupled scenes"),
     ("petsc.snes_rtol=1e-8", r"petsc.snes_rtol: options go to a solver by their prefix: chem_"),
     ("petsc.shell_snes_rtol=1e-8", r"petsc.shell_snes_rtol: .*this rigid scene has no shell"),
     ("chemistry", r"--set: 'chemistry' is not of the form"),
     ("dt=1", r"--set: 'dt' must be section.key"),
+    # a newline in a --set stays one line (issue 30)
+    ("chemistry.model=tele\ngraph", r"^chemistry.model: 'tele\\ngraph' is not one of"),
+    ("chem\nistry.model=fhn", r"^'chem\\nistry': unknown scene section"),
+    ("mesh.col\nour=1", r"^mesh.'col\\nour': unknown key"),
+    ("time\n", r"^--set: 'time\\n' is not of the form"),
 ])
 def test_bad_overrides_name_the_key(override, match):
     with pytest.raises(InputError, match=match) as e:
@@ -146,20 +150,6 @@ def test_adaptive_needs_a_coupled_ts_scene(scene, overrides, match):
     assert scenes.load("starfish", ["time.adaptive=true", "chemistry.scheme=bdf2"]).time.adaptive
 
 
-def test_resume_may_change_the_end_and_the_ground_chord_only():
-    """--resume --set: the end time, and the ground chord's strategy (it moves the result only
-    within the shell tolerance: benchmarks/walking_solver.py); anything else is refused."""
-    from shellwave.driver.coupled import _extended
-    data = scenes.load("walking-sphere").as_dict()
-    new = scenes.from_dict(_extended(data, ["time.t_end=900", "coupling.ground_jacobian=kept"]))
-    assert new.time.t_end == 900 and new.coupling.ground_jacobian == "kept"
-    assert scenes.load("walking-sphere").coupling.ground_jacobian == "split"
-    with pytest.raises(InputError, match="coupling.mode cannot change on resume"):
-        _extended(data, ["coupling.mode=insensitive"])
-    with pytest.raises(InputError, match="coupling.ground_jacobian: 'lu' is not one of"):
-        scenes.from_dict(_extended(data, ["coupling.ground_jacobian=lu"]))
-
-
 @pytest.mark.parametrize("key, value", [("ground.friction", 11.0), ("ground.stiffness", 1e7), ("chemistry.degree", 3),
                                         ("time.dt", -1.0), ("shell.nu", 0.495), ("shell.Y", 1e13), ("shell.h", 0.0),
                                         ("coupling.mode", "sideways"), ("coupling.refresh_its", 0)])
@@ -192,3 +182,76 @@ def test_scheme_and_model_are_checked_with_the_scene():
         scenes.load("telegraph-sphere", ["chemistry.scheme=imex"])
     with pytest.raises(InputError, match="chemistry.degree: leapfrog needs degree 1"):
         scenes.load("telegraph-sphere", ["chemistry.scheme=leapfrog", "chemistry.degree=2"])
+
+
+@pytest.mark.parametrize("scene, override, match", [
+    ("telegraph-sphere", "chemistry.origin=[nan, 0, 1]", r"^chemistry.origin\[0\]: must be finite, got nan"),
+    ("telegraph-sphere", "chemistry.origin=[0, -inf, 1]", r"^chemistry.origin\[1\]: must be finite, got -inf"),
+    ("telegraph-sphere", "petsc.chem_ksp_rtol=nan", r"^petsc.chem_ksp_rtol: must be finite"),
+    ("telegraph-sphere", "mesh.R=inf", r"^mesh.R: must be finite"),
+    ("walking-sphere", "ground.normal=[0, nan, 1]", r"^ground.normal\[1\]: must be finite"),
+    ("walking-sphere", "ground.height=inf", r"^ground.height: must be finite"),
+])
+def test_non_finite_numbers_refused_everywhere(scene, override, match):
+    """A nan origin was accepted and failed later as "solver failed" (issue 30, 7)."""
+    with pytest.raises(InputError, match=match) as e:
+        scenes.load(scene, [override])
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("override, match", [
+    ("mesh.size=1e300", r"^mesh.size=1e\+300 is too large for this sphere.*; need 0.00311 <= size <= 1.35$"),
+    ("mesh.size=1e-300", r"^mesh.size=1e-300 is too small for this sphere.*; need 0.00311 <= size <= 1.35$"),
+    ("mesh.R=1e300", r"^mesh.R: 1e\+300 out of range; must be >= 0.0001 and <= 100000.0$"),
+    ("mesh.R=1e-300", r"^mesh.R: 1e-300 out of range; must be >= 0.0001 and <= 100000.0$"),
+    # a small sphere with the scene's size 0.08: the size's range, not "need size <= 0"
+    ("mesh.R=1e-3", r"^mesh.size=0.08 is too large for this sphere: about 0.0045 triangles \(at least 16\); "
+                    r"need 3.11e-06 <= size <= 0.00135$"),
+    ("mesh.L=2", r"^mesh.L not a parameter of sphere"),
+])
+def test_mesh_sizes_and_lengths_bounded(override, match):
+    """1e300 overflowed the triangle estimate (an OverflowError traceback after the output
+    folder was made, issue 30, 5): the whole mesh request is checked with the scene."""
+    with pytest.raises(InputError, match=match) as e:
+        scenes.load("telegraph-sphere", [override])
+    assert "\n" not in str(e.value)
+    with pytest.raises(InputError, match=r"^mesh.L: 1e\+300 out of range"):
+        scenes.load("cube-face", ["mesh.L=1e300"])
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", ".hidden", "a b", "", "x" * 101, 3])
+def test_scene_names_are_one_folder_name(tmp_path, name):
+    """name = "../../x" wrote outside results/ (issue 30, 8)."""
+    p = tmp_path / "s.toml"
+    p.write_text(f"name = {name!r}\n" if isinstance(name, str) else f"name = {name}\n")
+    with pytest.raises(InputError, match=r"^name: .* is not a scene name; allowed: .*A-Z a-z 0-9 \. _ -") as e:
+        scenes.load(str(p))
+    assert "\n" not in str(e.value)
+    p.write_text('name = "wave_1.b-2"\n')
+    assert scenes.load(str(p)).name == "wave_1.b-2"
+    q = tmp_path / ".my wave.toml"  # a file's stem made a name, not refused
+    q.write_text("[time]\nt_end = 0.5\n")
+    assert scenes.load(str(q)).name == "my-wave"
+
+
+def test_scene_file_not_utf8(tmp_path):
+    """A binary or Latin-1 scene file gave a UnicodeDecodeError traceback (issue 30, 6)."""
+    for data in (b"\x00\x01\xff\xfe\x89PNG", 'name = "café"\n'.encode("latin-1")):
+        p = tmp_path / "bin.toml"
+        p.write_bytes(data)
+        with pytest.raises(InputError, match=r"^scene: '.*bin.toml' is not a UTF-8 text file \(byte \d+: ") as e:
+            scenes.load(str(p))
+        assert "\n" not in str(e.value)
+
+
+def test_relative_mesh_file_is_relative_to_the_scene_file(tmp_path, monkeypatch):
+    """It resolved against the working directory (issue 30, minor); --set stays cwd-relative."""
+    (tmp_path / "scenes").mkdir()
+    p = tmp_path / "scenes" / "s.toml"
+    p.write_text('[mesh]\nfile = "meshes/m.msh"\n')
+    monkeypatch.chdir(tmp_path)
+    assert scenes.load("scenes/s.toml").mesh.file == "scenes/meshes/m.msh"
+    assert scenes.load(str(p)).mesh.file == str(tmp_path / "scenes" / "meshes" / "m.msh")
+    assert scenes.load("scenes/s.toml", ["mesh.file='here.msh'"]).mesh.file == "here.msh"
+    p.write_text(f'[mesh]\nfile = "{tmp_path / "abs.msh"}"\n')
+    assert scenes.load("scenes/s.toml").mesh.file == str(tmp_path / "abs.msh")

@@ -1,4 +1,4 @@
-"""Scenes: validated run configurations (TOML files or built-in dictionaries).
+"""Scenes: validated run configurations (TOML files; the built-in ones in the top-level ``scenes/``).
 
 A scene has the sections [mesh], [chemistry], [time], [output] and [petsc], and for an
 active shell [shell] and [coupling] (without [shell] the surface is rigid and no shell is
@@ -12,18 +12,24 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from shellwave.config import schemes
 from shellwave.errors import InputError
-from shellwave.config.geometry import KINDS, smallest_length
+from shellwave.config.geometry import KINDS, LENGTH_MAX, LENGTH_MIN, check_params, smallest_length
 
 
-def _spec(default, *, lo=None, hi=None, choices=None, lo_open=False, doc=""):
-    return field(default=default, metadata={"lo": lo, "hi": hi, "choices": choices, "lo_open": lo_open, "doc": doc})
+def _spec(default, *, lo=None, hi=None, choices=None, lo_open=False, doc="", unit="", **extra):
+    """A schema entry: default, range or choices, and for docs/scenes.md (config/reference.py)
+    its meaning ``doc`` and ``unit`` (L: the mesh's length unit, T: time, ℓ: the scene's length,
+    see reference.UNITS)."""
+    return field(default=default, metadata={"lo": lo, "hi": hi, "choices": choices, "lo_open": lo_open,
+                                            "doc": doc, "unit": unit, **extra})
 
 
 class Section:
@@ -38,7 +44,7 @@ class Section:
         allowed = {f.name: f for f in fields(cls)}
         for key in data:
             if key not in allowed:
-                raise InputError(f"{cls._name}.{key}: unknown key; allowed: {', '.join(sorted(allowed))}")
+                raise InputError(f"{cls._name}.{_shown(key)}: unknown key; allowed: {', '.join(sorted(allowed))}")
         obj = cls(**{k: _check(cls._name, allowed[k], v) for k, v in data.items()})
         obj.validate()
         return obj
@@ -49,6 +55,38 @@ class Section:
     def as_dict(self) -> dict:
         # None = "not given" (TOML has no null): left out, so as_dict() round-trips through from_dict()
         return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+
+
+def _shown(key) -> str:
+    """A key as a message shows it: as it is if it is a plain name, else quoted (a newline in
+    a --set key must not break the one-line message)."""
+    key = str(key)
+    return key if re.fullmatch(r"[\w.-]+", key) else repr(key)
+
+
+def _refuse_nonfinite(value, key: str) -> None:
+    """No number anywhere in a scene may be nan or ±inf (TOML has them; a nan origin made the
+    run fail much later as "solver failed")."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise InputError(f"{key}: must be finite, got {value!r} (no number in a scene may be nan or inf)")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _refuse_nonfinite(v, f"{key}.{_shown(k)}" if key else _shown(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _refuse_nonfinite(v, f"{key}[{i}]")
+
+
+# a scene's name names its output folder results/<name>-NNN: one path component, not hidden
+NAME_RE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+NAME_MAX = 100
+
+
+def check_name(name) -> str:
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name) or len(name) > NAME_MAX:
+        raise InputError(f"name: {name!r} is not a scene name; allowed: 1 to {NAME_MAX} of the characters "
+                         "A-Z a-z 0-9 . _ - (not starting with a dot; it names the folder results/<name>-NNN)")
+    return name
 
 
 def _check(section: str, f, value):
@@ -73,7 +111,7 @@ def _check(section: str, f, value):
         if not isinstance(value, str):
             raise InputError(f"{key}: expected a string, got {value!r}")
     if md.get("choices") is not None and value not in md["choices"]:
-        raise InputError(f"{key}: '{value}' is not one of {', '.join(repr(c) if c == '' else c for c in md['choices'])}")
+        raise InputError(f"{key}: {value!r} is not one of {', '.join(repr(c) if c == '' else c for c in md['choices'])}")
     lo, hi = md.get("lo"), md.get("hi")
     below = lo is not None and (value < lo or (md.get("lo_open") and value == lo))
     if below or (hi is not None and value > hi):  # the whole allowed range, whichever side was crossed
@@ -83,49 +121,107 @@ def _check(section: str, f, value):
     return value
 
 
+def _length(doc: str):
+    """A length of the surface (gmsh meshes LENGTH_MIN…LENGTH_MAX reliably; 1e300 overflowed)."""
+    return _spec(None, lo=LENGTH_MIN, hi=LENGTH_MAX, unit="L", doc=doc)
+
+
 GEOMETRY_KEYS = ("R", "L", "a", "b", "c", "length", "rounding", "angle", "hole", "quarter", "Ri", "Ro")
 
 
 @dataclass
 class MeshSection(Section):
     _name = "mesh"
-    kind: str = _spec("sphere", choices=KINDS)
-    file: str = ""
-    size: float = _spec(0.15, lo=0.0, lo_open=True)
-    order: int = _spec(2, lo=1, hi=2)
-    R: float | None = _spec(None, lo=0.0, lo_open=True)
-    L: float | None = _spec(None, lo=0.0, lo_open=True)
-    a: float | None = _spec(None, lo=0.0, lo_open=True)
-    b: float | None = _spec(None, lo=0.0, lo_open=True)
-    c: float | None = _spec(None, lo=0.0, lo_open=True)
-    length: float | None = _spec(None, lo=0.0, lo_open=True)
-    rounding: float | None = _spec(None, lo=0.0)
-    angle: float | None = _spec(None, lo=0.0, lo_open=True)
-    hole: float | None = _spec(None, lo=0.0, lo_open=True)
-    quarter: int | None = field(default=None, metadata={"lo": 0, "hi": 1, "int": True})
-    Ri: float | None = _spec(None, lo=0.0, lo_open=True)
-    Ro: float | None = _spec(None, lo=0.0, lo_open=True)
+    kind: str = _spec("sphere", choices=KINDS,
+                      doc="the built-in surface gmsh meshes (its geometry keys below; its named points: docs/scenes.md "
+                          "\"Kinds and their named points\"); ignored with mesh.file")
+    file: str = _spec("", doc="a surface mesh file instead of a built-in kind (relative to the scene file's "
+                              "folder; --set: to the working directory): see docs/scenes.md \"Mesh files\"")
+    size: float = _spec(0.15, lo=0.0, lo_open=True, unit="L",
+                        doc="target edge length of the triangles (gmsh); the kind's area must give 16 to 3·10⁶ "
+                            "triangles")
+    order: int = _spec(2, lo=1, hi=2, doc="geometry order of the cells: 2 = curved (P2) cells on the exact "
+                                          "surface, 1 = flat triangles")
+    R: float | None = _length("radius: sphere (default 1), cylinder (1), roof (25), hemisphere (10)")
+    L: float | None = _length("cube side (default 1)")
+    a: float | None = _length("ellipsoid semi-axis along x (default 1); prism: side of the triangle (1)")
+    b: float | None = _length("ellipsoid semi-axis along y (default 1); strip: width (1)")
+    c: float | None = _length("ellipsoid semi-axis along z (default 0.7)")
+    length: float | None = _length("prism length along z (default 1); cylinder (10), roof (50), strip (12)")
+    rounding: float | None = _spec(None, lo=0.0, unit="L",
+                                   doc="cube, prism: fillet radius of the edges and vertices (default 0: sharp; "
+                                       "below L/2, resp. min(a/(2√3), length/2))")
+    angle: float | None = _spec(None, lo=0.0, lo_open=True, unit="degrees",
+                                doc="roof: half opening angle of the cylindrical patch (default 40, below 180)")
+    hole: float | None = _spec(None, lo=0.0, lo_open=True, unit="degrees",
+                               doc="hemisphere: polar angle of the hole at the top (default 18, below 90)")
+    quarter: int | None = _spec(None, lo=0, hi=1, int=True,
+                                doc="hemisphere: 1 keeps the quarter x ≥ 0, y ≥ 0 (default 0: the whole)")
+    Ri: float | None = _length("annulus: inner radius (default 6)")
+    Ro: float | None = _length("annulus: outer radius (default 10)")
+    points: Any = field(default=None, metadata={
+        "any": True, "type": "table of [x, y, z]", "unit": "L",
+        "doc": "named points of a mesh file, e.g. {origin = [0.0, 0.0, 1.0]} (each moved to the nearest mesh node, "
+               "within one cell), for chemistry.origin = \"origin\"; only with mesh.file"})
 
     def geometry(self) -> dict[str, float]:
         return {k: getattr(self, k) for k in GEOMETRY_KEYS if getattr(self, k) is not None}
+
+    def validate(self) -> None:
+        if self.points is not None:
+            if not self.file:
+                raise InputError("mesh.points: named points are for a mesh file (mesh.file); a built-in kind has its own")
+            if not isinstance(self.points, dict) or not all(
+                    NAME_RE.fullmatch(str(k)) and isinstance(v, list) and len(v) == 3
+                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+                    for k, v in self.points.items()):
+                raise InputError(f"mesh.points: expected a table of named [x, y, z] points (e.g. "
+                                 f"{{origin = [0.0, 0.0, 1.0]}}), got {self.points!r}")
+        if self.file:
+            return  # the file is checked where it is read (geometry.meshes.check_msh)
+        try:  # the kind's parameters together: rounding against L, the triangle count of size, ...
+            check_params(self.kind, self.size, self.order, self.geometry())
+        except ValueError as e:  # "size=1e+300 is too large ...; need ..." or "R=..."
+            raise InputError(f"mesh.{e}") from None
 
 
 @dataclass
 class ChemistrySection(Section):
     _name = "chemistry"
-    model: str = _spec("telegraph", choices=("telegraph", "fhn"))
-    scheme: str = _spec("", choices=("",) + schemes.all_names())
-    degree: int = _spec(2, lo=1, hi=2)
-    gamma: float = _spec(1.0, lo=0.0, lo_open=True)
-    alpha: float = _spec(0.001, lo=0.0)
-    nu: float = _spec(-0.01, lo=-1.0, hi=1.0)
-    kappa: float = _spec(1e-4, lo=0.0)
-    eps: float = _spec(0.005, lo=0.0)
-    origin: Any = field(default="pole", metadata={"any": True})
-    sigma: float = _spec(0.15, lo=0.0, lo_open=True)
-    C0: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e6)  # beyond: the state overflows (1e300 did)
-    distance: str = _spec("auto", choices=("auto", "polar", "geodesic", "euclidean"))
-    threshold: float = _spec(0.05, lo=0.0, lo_open=True)
+    model: str = _spec("telegraph", choices=("telegraph", "fhn"),
+                       doc="telegraph: the damped wave c_tt + α c_t = γ² Δc; fhn: FitzHugh–Nagumo "
+                           "c_t = γ² Δc + c (1 − c)(c − ν) − w, w_t = ε (c − κ w) (docs/model.md §1.4)")
+    scheme: str = _spec("", choices=("",) + schemes.all_names(),
+                        doc="time stepping; \"\" = the model's default (telegraph: cn, fhn: imex). telegraph: cn "
+                            "(Crank–Nicolson), bdf2, beuler, leapfrog (explicit, lumped P1 mass, degree 1, rigid or "
+                            "insensitive runs); fhn: imex (BDF2, explicit cubic reaction), cn, bdf2, beuler")
+    degree: int = _spec(2, lo=1, hi=2, doc="Lagrange degree of c (and v or w)")
+    gamma: float = _spec(1.0, lo=0.0, lo_open=True, unit="L/T",
+                         doc="γ: the wave speed (telegraph); for fhn γ² is the diffusivity (unit L²/T)")
+    alpha: float = _spec(0.001, lo=0.0, unit="1/T", doc="α: telegraph damping (0: undamped)")
+    nu: float = _spec(-0.01, lo=-1.0, hi=1.0, unit="c",
+                      doc="ν: fhn excitation threshold of the cubic c (1 − c)(c − ν) (ν < 0: the rest state is "
+                          "unstable, the origin fires again and again)")
+    kappa: float = _spec(1e-4, lo=0.0, doc="κ: fhn recovery coupling, w_t = ε (c − κ w)")
+    eps: float = _spec(0.005, lo=0.0, unit="1/T", doc="ε: fhn recovery rate")
+    origin: Any = field(default="pole", metadata={
+        "any": True, "type": "string or [x, y, z]", "unit": "L",
+        "doc": "the centre p₀ of the initial pulse: a named point of the mesh (docs/scenes.md \"Kinds and their named points\"; "
+               "mesh.points for a file) or a point [x, y, z] on the surface (within one cell)"})
+    sigma: float = _spec(0.15, lo=0.0, lo_open=True, unit="L",
+                         doc="σ: width of the initial Gaussian c = C₀ exp(−s²/(2σ²)), s the distance to the origin")
+    C0: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e6, unit="c",  # beyond: the state overflows (1e300 did)
+                      doc="C₀: amplitude of the initial pulse (telegraph: with the outgoing velocity "
+                          "c_t = γ (s/σ²) c; fhn: w = 0)")
+    distance: str = _spec("auto", choices=("auto", "polar", "geodesic", "euclidean"),
+                          doc="the distance s to the origin of the initial pulse and of the arrival reference d/γ: "
+                              "polar = great circle (sphere), geodesic = exact by unfolding (sphere, sharp cube and "
+                              "prism), euclidean = the chord |x − p₀|; auto = polar on a sphere, geodesic on a sharp "
+                              "cube or prism, else euclidean (mesh files too)")
+    threshold: float = _spec(0.05, lo=0.0, lo_open=True, unit="× C₀",
+                             doc="arrival level: a node's first arrival (arrival.xdmf) is when c first rises through "
+                                 "threshold × C₀; on the ground also the level whose crossings at the origin count "
+                                 "the pulses (locomotion.csv)")
 
     def validate(self) -> None:
         schemes.check(self.model, self.scheme or schemes.default(self.model), self.degree)
@@ -142,32 +238,63 @@ class ShellSection(Section):
     ``viscosity`` (η/Δt) in units of Y h / ℓ², ℓ the scene's length (sphere R, cube L,
     prism edge a), so the paper's table values go in as they are (μ_V = 24 for the oocytes)."""
     _name = "shell"
-    Y: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e12)  # SI moduli fit; 1e300 overflows the energy
-    h: float = _spec(0.05, lo=0.0, lo_open=True)
-    nu: float = _spec(0.33, lo=-0.99, hi=0.49)
-    A_C: float = _spec(0.0, lo=-10.0, hi=10.0)
-    A_I: float = _spec(0.0, lo=-100.0, hi=100.0)
-    mu_V: float = _spec(0.0, lo=0.0)
-    degree: int = _spec(2, lo=1, hi=2)
-    beta: float = _spec(20.0, lo=1.0, hi=1000.0)
-    quadrature_degree: int = _spec(4, lo=2, hi=8)
-    viscosity: float = _spec(0.0, lo=0.0)
-    pins: str = _spec("auto", choices=("auto", "none"))
-    perturbation: float = _spec(0.0, lo=0.0, hi=0.1)
+    Y: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e12, unit="Y",  # SI moduli fit; 1e300 overflows the energy
+                     doc="Young's modulus (its unit is the stress unit; only ratios to it matter: μ_V, viscosity, "
+                         "ground.rho·g)")
+    h: float = _spec(0.05, lo=0.0, lo_open=True, unit="L",
+                     doc="shell thickness (bending stiffness D = Y h³/(12 (1 − ν²))); at most 0.5 × the surface's "
+                         "smallest length")
+    nu: float = _spec(0.33, lo=-0.99, hi=0.49, doc="ν: Poisson ratio")
+    A_C: float = _spec(0.0, lo=-10.0, hi=10.0, unit="1/c",
+                       doc="A_C: contraction of the rest metric, ā(c) = exp(−A_C c) ā₀ (docs/model.md §1.2)")
+    A_I: float = _spec(0.0, lo=-100.0, hi=100.0, unit="1/c",
+                       doc="A_I: change of the rest curvature, b̄(c) = (1 − A_I c) b̄₀ (A_I c > 1 inverts it)")
+    mu_V: float = _spec(0.0, lo=0.0, unit="Y h/ℓ⁴",
+                        doc="μ_V: volume penalty μ_V (V − V̄)² of a closed shell (0: no volume term)")
+    degree: int = _spec(2, lo=1, hi=2, doc="Lagrange degree of the displacement u")
+    beta: float = _spec(20.0, lo=1.0, hi=1000.0,
+                        doc="β: C0 interior-penalty weight of the hinge term β D/(2 h_E) ∫ (θ − θ̄)² on interior "
+                            "edges (10–40 gave the same results)")
+    quadrature_degree: int = _spec(4, lo=2, hi=8, doc="quadrature degree of the shell's energy integrals")
+    viscosity: float = _spec(0.0, lo=0.0, unit="Y h/ℓ²",
+                             doc="η/Δt of the viscous increment η/(2Δt) ‖u − uⁿ‖²: each shell solve one overdamped "
+                                 "step (0: static equilibrium every step); > 0 needed on the ground and with "
+                                 "pins = \"none\"")
+    pins: str = _spec("auto", choices=("auto", "none"),
+                      doc="auto: statically determinate pins against the rigid motions of a closed shell (3 + 2 + 1 "
+                          "dofs: pole, opposite pole, one equator vertex); none: free (needs viscosity > 0)")
+    perturbation: float = _spec(0.0, lo=0.0, hi=0.1, unit="ℓ",
+                                doc="amplitude of a smooth normal bump field added to u at the start (symmetry "
+                                    "breaking, e.g. buckling)")
 
 
 @dataclass
 class CouplingSection(Section):
     _name = "coupling"
-    mode: str = _spec("sensitive", choices=("sensitive", "insensitive"))
-    splitting: str = _spec("strang", choices=("strang", "lie"))
-    refresh_its: int = _spec(8, lo=1, hi=100)
+    mode: str = _spec("sensitive", choices=("sensitive", "insensitive"),
+                      doc="sensitive: the wave sees the deformed surface's metric; insensitive: the reference "
+                          "one (the shell still deforms)")
+    splitting: str = _spec("strang", choices=("strang", "lie"),
+                           doc="strang: the shell at the step's midpoint concentration (2nd order); lie: at cⁿ "
+                               "(1st order)")
+    refresh_its: int = _spec(8, lo=1, hi=100,
+                             doc="the shell's Jacobian (kept LU) is refreshed after a solve that took more "
+                                 "iterations than this; also a chord attempt's iteration budget")
     ground_chord_its: int = _spec(8, lo=1, hi=100, doc="split ground: a chord's iteration budget before \"ground\" "
                                   "iterations take over (a count, not a timing: runs repeat)")
-    max_cuts: int = _spec(4, lo=0, hi=12)
-    relax_steps: int = _spec(200, lo=0, hi=10000)
-    shell_rtol: float = _spec(1e-3, lo=0.0, lo_open=True, hi=0.1)
-    start_steps: int = _spec(4, lo=1, hi=100)
+    max_cuts: int = _spec(4, lo=0, hi=12,
+                          doc="a step whose shell or chemistry solve fails is cut in halves, down to Δt/2^max_cuts, "
+                              "before the run stops")
+    relax_steps: int = _spec(200, lo=0, hi=10000,
+                             doc="overdamped pseudo-steps a failed shell solve may relax by at the frozen "
+                                 "chemistry (0: none)")
+    shell_rtol: float = _spec(1e-3, lo=0.0, lo_open=True, hi=0.1, unit="× ‖F₀‖",
+                              doc="a shell solve stops at ‖F‖ < shell_rtol ‖F₀‖, F₀ the imbalance the step's change "
+                                  "of c leaves after the predictor")
+    start_steps: int = _spec(4, lo=1, hi=100,
+                             doc="continuation steps of the initial equilibrium: the activation by the initial c (on "
+                                 "the ground also the weight) is ramped up in this many shell solves; at a limit "
+                                 "point overdamped steps take it the rest of the way")
     ground_jacobian: str = _spec("split", choices=("split", "kept"),
                                  doc="on the ground: 'split' chords keep the shell's Jacobian and refresh the "
                                      "contact and friction part at every iteration (re-factorised); 'kept' "
@@ -186,15 +313,21 @@ class GroundSection(Section):
     penalty k_N = stiffness ρg/h (a flat plate sinks by ≈ h/stiffness); ``friction``: the
     Coulomb coefficient; ``slip``: the friction regularisation ε/h."""
     _name = "ground"
-    normal: Any = field(default_factory=lambda: [0.0, 0.0, 1.0], metadata={"any": True})
-    height: Any = field(default="auto", metadata={"any": True})
-    rho: float = _spec(0.01, lo=0.0, lo_open=True)
-    g: float = _spec(0.5, lo=0.0, lo_open=True)
+    normal: Any = field(default_factory=lambda: [0.0, 0.0, 1.0], metadata={
+        "any": True, "type": "[x, y, z]", "doc": "the ground's upward normal n (gravity pulls along −n)"})
+    height: Any = field(default="auto", metadata={
+        "any": True, "type": "\"auto\" or number", "unit": "L",
+        "doc": "the plane n·x = height; auto: touching the undeformed shell from below"})
+    rho: float = _spec(0.01, lo=0.0, lo_open=True, unit="Y T²/L",
+                       doc="ρ: mass per reference area; the weight per area ρ g is a pressure (in the unit of Y)")
+    g: float = _spec(0.5, lo=0.0, lo_open=True, unit="L/T²", doc="gravitational acceleration")
     # above 1e6 the softplus width h/(4 stiffness) is a kink that Newton crawls through; 1e6
     # already sinks a plate by only 1e-6 h (docs/notes-runs.md)
-    stiffness: float = _spec(1e3, lo=1.0, hi=1e6)
-    friction: float = _spec(1.0, lo=0.0, hi=10.0)
-    slip: float = _spec(1e-4, lo=1e-8, hi=1.0)
+    stiffness: float = _spec(1e3, lo=1.0, hi=1e6, unit="ρ g/h",
+                             doc="contact penalty k_N = stiffness ρg/h of the smoothed normal contact (a flat plate "
+                                 "sinks by ≈ h/stiffness)")
+    friction: float = _spec(1.0, lo=0.0, hi=10.0, doc="μ_f: Coulomb friction coefficient (locomotion needs it)")
+    slip: float = _spec(1e-4, lo=1e-8, hi=1.0, unit="h", doc="ε/h: the friction's slip regularisation")
 
     def validate(self) -> None:
         n = self.normal
@@ -222,10 +355,14 @@ def step_count(t_end: float, dt: float) -> int:
 @dataclass
 class TimeSection(Section):
     _name = "time"
-    dt: float = _spec(0.01, lo=0.0, lo_open=True)
-    t_end: float = _spec(1.0, lo=0.0, lo_open=True)
-    crossings: float = _spec(0.0, lo=0.0, doc="if > 0: t_end = crossings × (largest distance from the origin)/γ")
-    checkpoint_every: int = _spec(0, lo=0)
+    dt: float = _spec(0.01, lo=0.0, lo_open=True, unit="T", doc="Δt: the time step (at most 10⁷ steps)")
+    t_end: float = _spec(1.0, lo=0.0, lo_open=True, unit="T",
+                         doc="the end time (used when crossings = 0; --set time.t_end on a crossings scene needs "
+                             "--set time.crossings=0 with it)")
+    crossings: float = _spec(0.0, lo=0.0, unit="d_max/γ",
+                             doc="if > 0: t_end = crossings × (largest distance from the origin)/γ")
+    checkpoint_every: int = _spec(0, lo=0, doc="a checkpoint every this many steps (0: only at the end and on a "
+                                               "stop); `shellwave run --resume DIR` continues from the last")
     adaptive: bool = _spec(False, doc="coupled scenes, chemistry.scheme cn or bdf2: substeps <= dt chosen by the "
                                       "chemistry's local error (timestepping.StepController)")
     tol: float = _spec(1e-4, lo=0.0, lo_open=True, hi=0.1, doc="local error tolerance of the adaptive step (absolute "
@@ -241,9 +378,13 @@ class TimeSection(Section):
 @dataclass
 class OutputSection(Section):
     _name = "output"
-    every: int = _spec(10, lo=1)
-    fields: list = field(default_factory=lambda: ["c"])
-    xdmf: bool = True
+    every: int = _spec(10, lo=1, doc="fields and shape output every this many steps (and at the last)")
+    fields: list = field(default_factory=lambda: ["c"], metadata={
+        "type": "list of strings", "choices": None,
+        "doc": "the fields written: c; v = c_t (telegraph) or w (fhn); u the displacement (with [shell]); p the "
+               "contact pressure (with [ground])"})
+    xdmf: bool = _spec(True, doc="write fields.xdmf/.h5 (the fields at output steps, for ParaView); false: no "
+                                 "field files (arrival.xdmf, the csv files and summary.json are still written)")
 
     def validate(self) -> None:
         allowed = ("c", "v", "w", "u", "p")
@@ -298,9 +439,12 @@ TOP_KEYS = {"name", "description", "petsc", *SECTIONS}
 
 
 def from_dict(data: dict) -> Scene:
+    if not isinstance(data, dict):
+        raise InputError(f"scene: must be a table of sections, got {type(data).__name__}")
     for key in data:
         if key not in TOP_KEYS:
-            raise InputError(f"{key}: unknown scene section; allowed: {', '.join(sorted(TOP_KEYS))}")
+            raise InputError(f"{_shown(key)}: unknown scene section; allowed: {', '.join(sorted(TOP_KEYS))}")
+    _refuse_nonfinite(data, "")
     petsc = data.get("petsc", {})
     if not isinstance(petsc, dict) or any(isinstance(v, (dict, list)) for v in petsc.values()):
         raise InputError("petsc: must be a flat table of PETSc options (key = value)")
@@ -325,14 +469,9 @@ def from_dict(data: dict) -> Scene:
             raise InputError("output.fields: 'u' (displacement) needs a [shell] section")
         if f not in ("c", second, "u"):
             raise InputError(f"output.fields: '{f}' is not a field of the {chem.model} model (has c, {second})")
-    name = data.get("name", "scene")
-    if not isinstance(name, str) or not name:
-        raise InputError("name: expected a non-empty string")
+    name = check_name(data.get("name", "scene"))
     shell = ShellSection.from_dict(data["shell"]) if has_shell else None
     tsec = TimeSection.from_dict(data.get("time", {}))
-    if tsec.checkpoint_every and not has_shell:
-        raise InputError("time.checkpoint_every: checkpoints (and --resume) are for coupled scenes (with a [shell] "
-                         "section); a rigid-surface run has none, leave it 0")
     if tsec.adaptive:
         if not has_shell:
             raise InputError("time.adaptive: adaptive steps are for coupled scenes (with a [shell] section)")
@@ -380,18 +519,18 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     data = copy.deepcopy(data)
     for item in overrides:
         if "=" not in item:
-            raise InputError(f"--set: '{item}' is not of the form section.key=value")
+            raise InputError(f"--set: {item!r} is not of the form section.key=value")
         path, raw = item.split("=", 1)
         parts = path.strip().split(".")
         if len(parts) != 2 or not all(parts):
-            raise InputError(f"--set: '{path}' must be section.key (e.g. time.dt)")
+            raise InputError(f"--set: {path!r} must be section.key (e.g. time.dt)")
         try:
             value = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
             value = raw.strip()
         data.setdefault(parts[0], {})
         if not isinstance(data[parts[0]], dict):
-            raise InputError(f"--set: '{parts[0]}' is not a section")
+            raise InputError(f"--set: {parts[0]!r} is not a section")
         data[parts[0]][parts[1]] = value
     keys = {item.split("=", 1)[0].strip() for item in overrides}
     if "time.t_end" in keys and "time.crossings" not in keys and data.get("time", {}).get("crossings", 0.0):
@@ -401,120 +540,54 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
-BUILTIN: dict[str, dict] = {
-    "telegraph-sphere": {
-        "name": "telegraph-sphere",
-        "description": "Telegraph wave from the north pole of a rigid unit sphere, refocusing at the antipode "
-                       "(a rigid surface: no shell is built).",
-        "mesh": {"kind": "sphere", "R": 1.0, "size": 0.08, "order": 2},
-        "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn",
-                      "origin": "pole", "sigma": 0.15},
-        "time": {"dt": 0.01, "t_end": math.pi},
-        "output": {"every": 5, "fields": ["c", "v"]},
-    },
-    "fhn-sphere": {
-        "name": "fhn-sphere",
-        "description": "FitzHugh–Nagumo pulse (paper's parameters) on a rigid sphere of radius 25.",
-        "mesh": {"kind": "sphere", "R": 25.0, "size": 1.0, "order": 2},
-        "chemistry": {"model": "fhn", "gamma": 0.2, "nu": -0.01, "kappa": 1e-4, "eps": 0.005, "degree": 1,
-                      "scheme": "imex", "origin": "pole", "sigma": 2.0, "threshold": 0.5},
-        "time": {"dt": 0.1, "t_end": 300.0},
-        "output": {"every": 20, "fields": ["c", "w"]},
-    },
-}
-
-_OOCYTE = {
-    "mesh": {"kind": "sphere", "R": 1.0, "size": 0.15, "order": 2},
-    "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn",
-                  "origin": "pole", "sigma": 0.2},
-    "coupling": {"mode": "sensitive", "splitting": "strang"},
-    "time": {"dt": 0.04, "crossings": 1.0},
-    "output": {"every": 4, "fields": ["c", "u"]},
-}
+def scenes_dir() -> Path:
+    """The folder of the built-in scene files: the top-level ``scenes/`` of a source checkout,
+    which the package links as ``shellwave/scenes`` (and a wheel carries as package data)."""
+    here = Path(__file__).resolve().parent.parent  # the shellwave package (a checkout's link resolved)
+    for d in (here / "scenes", here.parent / "scenes"):
+        if d.is_dir() and any(d.glob("*.toml")):
+            return d
+    raise FileNotFoundError(f"the built-in scene files are missing (looked in {here / 'scenes'})")
 
 
-def _scene(name, description, base, **sections):
-    d = copy.deepcopy(base)
-    for sec, vals in sections.items():
-        d.setdefault(sec, {}).update(vals)
-    return {"name": name, "description": description, **d}
+class Catalogue(Mapping):
+    """The built-in scenes: name -> the table of ``scenes/NAME.toml`` (read on first use, a
+    fresh copy each time). Iterates in name order."""
+
+    def __init__(self):
+        self._data: dict[str, dict] | None = None
+
+    def _load(self) -> dict[str, dict]:
+        if self._data is None:
+            data = {}
+            for f in sorted(scenes_dir().glob("*.toml"), key=lambda f: f.stem):
+                d = tomllib.loads(f.read_text(encoding="utf-8"))
+                if d.get("name") != f.stem:  # tests/test_scene_files.py holds every file to it
+                    raise RuntimeError(f"built-in scene {f}: name = {d.get('name')!r}, not the file's stem")
+                data[f.stem] = d
+            self._data = data
+        return self._data
+
+    def __getitem__(self, name: str) -> dict:
+        return copy.deepcopy(self._load()[name])
+
+    def __iter__(self):
+        return iter(self._load())
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+    def __contains__(self, name) -> bool:
+        return name in self._load()
+
+    def path(self, name: str) -> Path:
+        """The scene's file (``shellwave scenes --show NAME`` prints it)."""
+        if name not in self:
+            raise InputError(f"scene: {name!r} is not a built-in scene; allowed: {', '.join(self)}")
+        return scenes_dir() / f"{name}.toml"
 
 
-BUILTIN["starfish"] = _scene(
-    "starfish", "Fig. 1b: contraction wave on a starfish oocyte (sphere, A_C = A_I = 0.5, μ_V = 24 Yh/R⁴, "
-    "h/R = 0.05), one pole-to-pole crossing (default scene, coarse)", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.5, "A_I": 0.5, "mu_V": 24.0, "viscosity": 1e-3},
-    # the mild start needs no continuation: more steps give the same t = 0 state at more cost (docs/notes-runs.md)
-    coupling={"start_steps": 1})
-BUILTIN["ascidian"] = _scene(
-    "ascidian", "Fig. 1a: contraction wave on an ascidian oocyte (sphere, A_C = 1.5, A_I = 1.6, μ_V = 24 Yh/R⁴, "
-    "h/R = 0.05), one crossing; in docs/model.md's material form the shell buckles off axis at t ≈ 1.1 and "
-    "the run stops at t ≈ 2.2 where elements fold (docs/results.md 'Coupled runs'); coupling.mode=insensitive "
-    "runs the crossing", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.5, "A_I": 1.6, "mu_V": 24.0, "viscosity": 1e-3})
-
-_FACETED = {
-    "chemistry": {"model": "telegraph", "gamma": 1.0, "alpha": 0.001, "degree": 2, "scheme": "cn", "sigma": 0.08},
-    "shell": {"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 1.0, "A_I": 0.3, "mu_V": 0.0, "viscosity": 1e-3},
-    "coupling": {"mode": "sensitive", "splitting": "strang"},
-    "time": {"dt": 0.02, "crossings": 1.0},
-    "output": {"every": 10, "fields": ["c", "u"]},
-}
-for _kind, _mesh, _origins in (
-        ("cube", {"kind": "cube", "L": 1.0, "size": 0.08, "order": 2},
-         {"face": "face_centre", "edge": "edge_midpoint", "vertex": "vertex"}),
-        ("prism", {"kind": "prism", "a": 1.0, "length": 1.0, "size": 0.08, "order": 2},
-         {"face": "face_centre", "edge": "edge_midpoint", "vertex": "vertex"})):
-    for _where, _pt in _origins.items():
-        BUILTIN[f"{_kind}-{_where}"] = _scene(
-            f"{_kind}-{_where}", f"Fig. 2: wave on a {_kind} (side L = 20h, A_C = 1, A_I = 0.3) started at a "
-            f"{_where} ({_pt}); arrival vs geodesic/γ, refocusing on the opposite side",
-            _FACETED, mesh=_mesh, chemistry={"origin": _pt})
-
-BUILTIN["buckling"] = _scene(
-    "buckling", "SI: strong curvature inversion (A_I = 40: 1 - A_I c <= -10 on the travelling ring, c = 0.3-0.45) "
-    "buckles the ring into an m-fold pattern; symmetry broken by a 1e-4 R bump field", _OOCYTE,
-    shell={"Y": 1.0, "h": 0.05, "nu": 0.33, "A_C": 0.0, "A_I": 40.0, "mu_V": 24.0, "perturbation": 1e-4,
-           "viscosity": 1e-2},
-    coupling={"start_steps": 16})
-
-# Fig. 3: FHN pulses (paper's parameters; ν = -0.01 makes the rest state unstable, so the
-# origin region fires again and again) on a shell resting on the ground under gravity.
-_WALKING = {
-    "chemistry": {"model": "fhn", "gamma": 0.2, "nu": -0.01, "kappa": 1e-4, "eps": 0.005, "degree": 2,
-                  "scheme": "imex", "sigma": 5.0, "threshold": 0.5},
-    "ground": {"normal": [0.0, 0.0, 1.0], "height": "auto", "rho": 0.01, "g": 0.5, "stiffness": 1e3,
-               "friction": 1.0, "slip": 1e-4},
-    "coupling": {"mode": "sensitive", "splitting": "strang", "start_steps": 8},
-    "time": {"dt": 1.0, "t_end": 1500.0, "checkpoint_every": 100},
-    "output": {"every": 10, "fields": ["c", "w", "u", "p"]},
-}
-for _mode in ("sensitive", "insensitive"):
-    _suffix = "" if _mode == "sensitive" else "-insensitive"
-    BUILTIN[f"walking-sphere{_suffix}"] = _scene(
-        f"walking-sphere{_suffix}", f"Fig. 3b,c: FHN pulses make a sphere (R = 25, h = 0.084 R, A_C = 0.1, "
-        f"μ_V = 0.4 Yh/R⁴) on the ground walk; {_mode} waves started on the equator", _WALKING,
-        mesh={"kind": "sphere", "R": 25.0, "size": 3.0, "order": 2},
-        chemistry={"origin": "equator"},
-        shell={"Y": 1.0, "h": 2.1, "nu": 0.33, "A_C": 0.1, "A_I": 0.0, "mu_V": 0.4, "viscosity": 0.1,
-               "pins": "none"},
-        coupling={"mode": _mode})
-    BUILTIN[f"walking-prism{_suffix}"] = _scene(
-        f"walking-prism{_suffix}", f"Fig. 3d,e: FHN pulses make a triangular prism (all edges L = 2.3 R = 57.5, "
-        f"h = 0.084 R, A_C = 0.2, μ_V = 11.1 Yh/L⁴) lying on a side face walk; {_mode} waves from a vertex",
-        _WALKING,
-        mesh={"kind": "prism", "a": 57.5, "length": 57.5, "size": 10.0, "order": 2},
-        chemistry={"origin": "vertex"},
-        ground={"normal": [0.0, 1.0, 0.0]},
-        # Y = 100: the paper does not give Y; at Y = 1 (ρgL³/D ≈ 1100) the first pulse crushes
-        # an end wall until an element folds (docs/results.md "Walking"); viscosity 1e-3 Yh/ℓ² keeps the
-        # absolute η of 0.1 at Y = 1 (0.1 at Y = 100 let the viscous force carry part of the
-        # weight: docs/notes-runs.md)
-        shell={"Y": 100.0, "h": 2.1, "nu": 0.33, "A_C": 0.2, "A_I": 0.0, "mu_V": 11.1, "viscosity": 0.001,
-               "pins": "none"},
-        # the stiffer prism's chord stalls on the shell's own nonlinearity, where Newton takes 2:
-        # "kept" is the faster strategy (benchmarks/walking_solver.py, docs/notes-runs.md)
-        coupling={"mode": _mode, "ground_jacobian": "kept"})
+BUILTIN = Catalogue()
 
 DEFAULT_SCENE = "starfish"
 
@@ -525,12 +598,35 @@ def load(name_or_path: str | None, overrides: list[str] | None = None) -> Scene:
     if name_or_path in BUILTIN:
         data = BUILTIN[name_or_path]
     else:
-        p = Path(name_or_path)
-        if not p.is_file():
-            raise InputError(f"scene: '{name_or_path}' is neither a built-in scene ({', '.join(BUILTIN)}) nor a file")
-        try:
-            data = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as e:
-            raise InputError(f"scene: {p}: invalid TOML ({e})") from None
-        data.setdefault("name", p.stem)
+        data = read_scene_file(name_or_path)
     return from_dict(apply_overrides(data, overrides or []))
+
+
+def read_scene_file(name_or_path: str) -> dict:
+    """A scene file's table; its name defaults to the file's stem (made a valid name), a
+    relative ``mesh.file`` in it is relative to the file's folder."""
+    p = Path(name_or_path)
+    if not p.is_file():
+        raise InputError(f"scene: {str(name_or_path)!r} is neither a built-in scene ({', '.join(BUILTIN)}) nor a file")
+    try:
+        text = p.read_bytes().decode("utf-8")
+        data = tomllib.loads(text)
+    except OSError as e:
+        raise InputError(f"scene: {str(p)!r}: cannot read it ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"scene: {str(p)!r} is not a UTF-8 text file (byte {e.start}: {e.object[e.start:e.start + 1]!r}); "
+                         "a scene is a TOML file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"scene: {str(p)!r}: invalid TOML ({_one_line(str(e))})") from None
+    if "name" not in data:
+        stem = re.sub(r"[^A-Za-z0-9._-]+", "-", p.stem).lstrip(".")[:NAME_MAX]
+        data["name"] = stem if NAME_RE.fullmatch(stem) else "scene"
+    mesh = data.get("mesh")
+    if isinstance(mesh, dict) and isinstance(mesh.get("file"), str) and mesh["file"] \
+            and not Path(mesh["file"]).is_absolute():
+        mesh["file"] = str(p.parent / mesh["file"])
+    return data
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())

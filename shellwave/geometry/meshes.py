@@ -68,7 +68,7 @@ import numpy as np
 import shellwave  # noqa: F401  (imports dolfinx_solver before dolfinx)
 from shellwave.errors import InputError
 from shellwave.config.geometry import (CLOSED_KINDS, DEFAULTS, KINDS, MAX_TRIANGLES,  # noqa: F401
-    MIN_TRIANGLES, area, check_params, smallest_length)
+    MIN_TRIANGLES, area, check_params, size_range, smallest_length)
 import dolfinx
 import dolfinx.fem
 import dolfinx.io.gmsh
@@ -529,51 +529,204 @@ def write_msh(kind: str, path: str | Path, *, size: float, order: int = 2,
     return path
 
 
-def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD) -> Surface:
-    """Read a .msh written by :func:`write_msh` (needs its ``.json`` sidecar). A file that is
-    not such a mesh raises InputError naming ``mesh.file`` (a user's scene value)."""
-    path = Path(path)
+def _sidecar_problem(meta) -> str:
+    """What is wrong with a sidecar's contents ("" if nothing): the fields read_msh relies on,
+    with the types and values write_msh gives them."""
+    if not isinstance(meta, dict):
+        return f"not a JSON object but {type(meta).__name__}"
+    missing = [k for k in ("kind", "params", "points", "closed") if k not in meta]
+    if missing:
+        return f"it lacks {', '.join(repr(k) for k in missing)}"
+    kind, params = meta["kind"], meta["params"]
+    if kind not in KINDS:
+        return f"kind {kind!r} is not one of {', '.join(KINDS)}"
+    if not isinstance(params, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                               and math.isfinite(v) for v in params.values()):
+        return f"params {params!r} is not a table of finite numbers"
+    lacking = [k for k in DEFAULTS[kind] if k not in params]
+    if lacking:
+        return f"params lacks {', '.join(lacking)} of a {kind}"
+    geometry = {k: v for k, v in params.items() if k not in ("size", "order")}
+    try:
+        size = params.get("size")
+        check_params(kind, size if size is not None else size_range(kind, {**DEFAULTS[kind], **geometry})[1],
+                     int(params.get("order", 1)), geometry)
+    except (ValueError, TypeError, OverflowError) as exc:
+        return f"params: {exc}"
+    points = meta["points"]
+    if not isinstance(points, dict) or not all(
+            isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        and math.isfinite(x) for x in v) for v in points.values()):
+        return "points is not a table of [x, y, z] points"
+    if meta["closed"] is not (kind in CLOSED_KINDS):
+        return f"closed = {meta['closed']!r}, but a {kind} is {'closed' if kind in CLOSED_KINDS else 'open'}"
+    edges = meta.get("edges")
+    if edges is not None and (not isinstance(edges, dict) or set(edges) != set(_edge_tags(kind, params))
+                              or not all(isinstance(v, int) and not isinstance(v, bool) for v in edges.values())):
+        return f"edges {edges!r} are not the edge groups of a {kind} ({', '.join(_edge_tags(kind, params)) or 'none'})"
+    return ""
+
+
+# a mesh file's area (quadratic cells: at their P2 geometry) against its sidecar's surface: wide
+# enough for the coarsest P1 mesh's cut corners, narrow enough to refuse another surface's
+# sidecar (the ratios: docs/notes-runs.md, "Mesh files against their sidecars")
+AREA_RATIO = {1: (0.6, 1.1), 2: (0.85, 1.1)}
+# the 6-point Gauss rule on the reference triangle (degree 4): points (xi, eta), weights summing to 1/2
+_G6_A, _G6_B = 0.445948490915965, 0.091576213509771
+_G6 = np.array([[_G6_A, _G6_A], [1 - 2 * _G6_A, _G6_A], [_G6_A, 1 - 2 * _G6_A],
+                [_G6_B, _G6_B], [1 - 2 * _G6_B, _G6_B], [_G6_B, 1 - 2 * _G6_B]])
+_G6_W = np.array([0.223381589678011] * 3 + [0.109951743655322] * 3) / 2
+
+
+def _triangle_areas(x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Areas of 3-node (flat) or 6-node (gmsh order: vertices, then the midsides of edges 01, 12,
+    20; at their quadratic geometry) triangles."""
+    if cells.shape[1] == 3:
+        x0, x1, x2 = (x[cells[:, i]] for i in range(3))
+        return 0.5 * np.linalg.norm(np.cross(x1 - x0, x2 - x0), axis=1)
+    total = np.zeros(len(cells))
+    X = x[cells]  # (n, 6, 3)
+    for (r, q), w in zip(_G6, _G6_W):
+        # derivatives of the P2 shape functions (N0 = l0(2 l0 - 1), ..., N3 = 4 l0 l1, N4 = 4 l1 l2, N5 = 4 l2 l0)
+        l0 = 1 - r - q
+        dr = np.array([1 - 4 * l0, 4 * r - 1, 0.0, 4 * (l0 - r), 4 * q, -4 * q])
+        dq = np.array([1 - 4 * l0, 0.0, 4 * q - 1, -4 * r, 4 * r, 4 * (l0 - q)])
+        jr, jq = np.einsum("k,nkd->nd", dr, X), np.einsum("k,nkd->nd", dq, X)
+        total += w * np.linalg.norm(np.cross(jr, jq), axis=1)
+    return total
+
+
+def _mesh_problem(gmsh, meta: dict) -> str:
+    """What makes the merged gmsh model unfit for shellwave or unlike its sidecar ("" if
+    nothing); rank 0, before the mesh is distributed."""
+    if len(gmsh.model.mesh.getElementTypes(3)):
+        return "it has volume elements; shellwave needs a surface of triangles"
+    types = [int(t) for t in gmsh.model.mesh.getElementTypes(2)]
+    if not types:
+        return "it has no surface elements; shellwave needs a surface of triangles"
+    names = {t: gmsh.model.mesh.getElementProperties(t)[0] for t in types}
+    if any(t not in (2, 9) for t in types) or len(types) > 1:
+        return (f"it has {' and '.join(names.values())} elements; shellwave needs one kind of triangles "
+                "(3-node or 6-node: write meshes with `shellwave mesh`)")
+    order = 1 if types[0] == 2 else 2
+    if int(meta["params"].get("order", order)) != order:
+        return f"its cells are of order {order}, its sidecar says order {meta['params']['order']}"
+    _, nodes = gmsh.model.mesh.getElementsByType(types[0])
+    cells = np.asarray(nodes, dtype=np.int64).reshape(-1, 3 * order)
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    x = np.zeros((int(tags.max()) + 1, 3))
+    x[tags] = np.asarray(coords).reshape(-1, 3)
+    # edges by their two vertices: used twice inside a surface, once on its boundary
+    tri = cells[:, :3]
+    e = np.sort(np.stack([tri, tri[:, [1, 2, 0]]], axis=2).reshape(-1, 2), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    if counts.max() > 2:
+        return f"it is not a manifold surface: {int(np.sum(counts > 2))} edge(s) shared by more than two triangles"
+    boundary = int(np.sum(counts == 1))
+    if bool(meta["closed"]) != (boundary == 0):
+        return (f"its sidecar says a closed {meta['kind']}, but the mesh has {boundary} boundary edges" if meta["closed"]
+                else f"its sidecar says an open {meta['kind']}, but the mesh has no boundary")
+    p = {**DEFAULTS[meta["kind"]], **meta["params"]}
+    ratio = float(np.sum(_triangle_areas(x, cells))) / area(meta["kind"], p)
+    lo, hi = AREA_RATIO[order]
+    if not lo <= ratio <= hi:
+        return (f"its area is {ratio:.3g} × that of the sidecar's {meta['kind']} "
+                f"({', '.join(f'{k} = {v:g}' for k, v in meta['params'].items())}): the sidecar does not describe this mesh")
+    h = float(np.max(np.linalg.norm(x[tri] - x[tri[:, [1, 2, 0]]], axis=2)))
+    used = x[np.unique(tri)]
+    for name, pt in meta["points"].items():
+        d = float(np.min(np.linalg.norm(used - np.asarray(pt, dtype=float), axis=1)))
+        if d > 1.01 * h:
+            return f"its sidecar's point {name!r} {pt} is {d:.3g} from the mesh (cells {h:.3g}): the sidecar does not describe this mesh"
+    return ""
+
+
+def _read_sidecar(path: Path) -> tuple[dict | None, str]:
     side = path.with_suffix(".json")
+    if not path.is_file():
+        return None, "no such file"
+    if not side.is_file():
+        return None, f"its sidecar {side.name} is missing (write meshes with `shellwave mesh`; the .json goes with the .msh)"
+    try:
+        meta = json.loads(side.read_bytes().decode("utf-8"))
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        return None, f"its sidecar {side.name} is not shellwave mesh metadata ({type(exc).__name__}: {exc})"
+    problem = _sidecar_problem(meta)
+    if problem:
+        return None, f"its sidecar {side.name} is not shellwave mesh metadata: {problem}"
+    return meta, ""
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def check_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, points: dict | None = None) -> None:
+    """The checks of :func:`read_msh` without distributing the mesh (collective; rank 0 reads):
+    InputError naming ``mesh.file`` for a missing file or sidecar, one that is not a gmsh
+    surface of triangles (quads, volumes, a non-manifold edge), or a sidecar that does not match
+    its mesh. A run calls it before it creates its output folder. A file without a sidecar (a
+    plain .msh, any meshio format): :func:`_plain_problem`'s checks, ``points`` those of the scene."""
+    path = Path(path)
+    if not _has_sidecar(path):
+        return _check_plain(path, comm, points)
+    err = ""
+    if comm.rank == 0:
+        meta, err = _read_sidecar(path)
+        if not err:
+            with _gmsh_model("shellwave-check") as gmsh:
+                try:
+                    gmsh.merge(str(path))
+                    problem = _mesh_problem(gmsh, meta)
+                    err = problem and f"is not a mesh shellwave can use: {problem}"
+                except Exception as exc:
+                    err = f"is not a readable gmsh surface mesh ({type(exc).__name__}: {exc})"
+    err = comm.bcast(err, root=0)
+    if err:
+        raise InputError(_one_line(f"mesh.file: '{path}'{' ' if err.startswith('is ') else ': '}{err}"))
+
+
+def read_msh(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, points: dict | None = None) -> Surface:
+    """Read a .msh written by :func:`write_msh` (with its ``.json`` sidecar), or any other triangle
+    surface file (:func:`read_plain`: a .msh without sidecar, a meshio format). A file that is not
+    such a mesh (see :func:`check_msh`) raises InputError naming ``mesh.file`` (a user's scene
+    value). ``points``: the scene's named points (``mesh.points``), moved to the nearest node."""
+    path = Path(path)
+    if not _has_sidecar(path):
+        return read_plain(path, comm, points)
     meta, err = None, ""
     if comm.rank == 0:
-        try:
-            if not path.is_file():
-                raise FileNotFoundError(path)
-            meta = json.loads(side.read_text())
-            missing = [k for k in ("kind", "params", "points", "closed") if k not in meta]
-            if missing:
-                raise KeyError(missing[0])
-        except FileNotFoundError:
-            err = "no such file" if not path.is_file() else \
-                f"its sidecar {side.name} is missing (write meshes with `shellwave mesh`; the .json goes with the .msh)"
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            err = f"its sidecar {side.name} is not shellwave mesh metadata ({type(exc).__name__}: {exc})"
+        meta, err = _read_sidecar(path)
     meta, err = comm.bcast((meta, err), root=0)
     if err:
-        raise InputError(f"mesh.file: '{path}': {err}")
+        raise InputError(_one_line(f"mesh.file: '{path}': {err}"))
+
     def unreadable(err: str) -> InputError:
-        return InputError(f"mesh.file: '{path}' is not a readable gmsh surface mesh ({err})")
+        return InputError(_one_line(f"mesh.file: '{path}' {err}"))
 
     if comm.rank == 0:
         with _gmsh_model("shellwave-read") as gmsh:
             ok, err = True, ""
             try:
                 gmsh.merge(str(path))
-                if len(gmsh.model.mesh.getElementTypes(3)) or not len(gmsh.model.mesh.getElementTypes(2)):
-                    raise ValueError("shellwave needs triangles and no volume elements")
+                problem = _mesh_problem(gmsh, meta)
+                if problem:
+                    ok, err = False, f"is not a mesh shellwave can use: {problem}"
             except Exception as exc:
-                ok, err = False, f"{type(exc).__name__}: {exc}"
+                ok, err = False, f"is not a readable gmsh surface mesh ({type(exc).__name__}: {exc})"
             mesh, tags, curves = _to_dolfinx(gmsh.model, comm, ok, err, unreadable)
     else:
         mesh, tags, curves = _to_dolfinx(None, comm, True, "", unreadable)
-    points = {k: np.asarray(v, dtype=np.float64) for k, v in meta["points"].items()}
+    user_points, points = points, {k: np.asarray(v, dtype=np.float64) for k, v in meta["points"].items()}
     # Sidecars written before edges existed: fall back to the file's physical curves.
     edges = {k: int(v) for k, v in meta.get("edges", curves).items()}
     if edges != curves:
         raise InputError(f"mesh.file: the physical curves of '{path}' {curves} do not match the "
                          f"sidecar's edges {edges}")
-    return Surface(mesh, meta["kind"], dict(meta["params"]), points, bool(meta["closed"]),
-                   tags, edges)
+    surface = Surface(mesh, meta["kind"], dict(meta["params"]), points, bool(meta["closed"]), tags, edges)
+    if user_points:
+        surface.points.update(_snap_points(mesh, user_points, path))
+    return surface
 
 
 def edge_facets(surface: Surface, edge: str) -> np.ndarray:
@@ -642,3 +795,237 @@ def surface_area(mesh: dolfinx.mesh.Mesh) -> float:
     one = dolfinx.fem.Constant(mesh, dolfinx.default_scalar_type(1.0))
     local = dolfinx.fem.assemble_scalar(dolfinx.fem.form(one * ufl.dx(domain=mesh)))
     return float(mesh.comm.allreduce(local, op=MPI.SUM))
+
+
+# --------------------------------------------------------------------------- plain mesh files
+
+#: the surface formats named in messages (meshio reads more: its extension decides)
+MESH_FORMATS = (".msh", ".vtk", ".vtu", ".obj", ".stl", ".ply")
+# gmsh element types: 3-node and 6-node triangles; the 6-node one flipped (v0 v2 v1, m20 m12 m01)
+_TRI = {2: 1, 9: 2}
+_FLIP = {2: [0, 2, 1], 9: [0, 2, 1, 5, 4, 3]}
+
+log = __import__("logging").getLogger("shellwave")
+
+
+def _has_sidecar(path: Path) -> bool:
+    """A shellwave mesh: a .msh with its .json sidecar (else a plain file: :func:`read_plain`)."""
+    return path.suffix == ".msh" and path.with_suffix(".json").is_file()
+
+
+def _load_plain(gmsh, path: Path) -> dict:
+    """Load a plain mesh file into the current gmsh model (rank 0): a .msh merged as it is, another
+    format read by meshio into one discrete surface. Returns its physical points (name -> xyz)."""
+    if path.suffix == ".msh":
+        gmsh.merge(str(path))
+    else:
+        import meshio
+
+        m = meshio.read(str(path))
+        kinds = {c.type for c in m.cells} - {"vertex", "line", "line3"}
+        if not kinds:
+            raise _Unfit("it has no surface cells; shellwave needs a surface of triangles")
+        if len(kinds) > 1 or kinds - {"triangle", "triangle6"}:
+            raise _Unfit(f"it has {' and '.join(sorted(kinds))} cells; shellwave needs one kind of triangles "
+                         "(3-node or 6-node)")
+        kind = kinds.pop()
+        cells = np.concatenate([c.data for c in m.cells if c.type == kind]).astype(np.int64)
+        x = np.zeros((len(m.points), 3))
+        x[:, :m.points.shape[1]] = m.points
+        used, cells = np.unique(cells, return_inverse=True)  # drop unused points
+        cells = cells.reshape(-1, 3 if kind == "triangle" else 6)
+        s = gmsh.model.addDiscreteEntity(2)
+        gmsh.model.mesh.addNodes(2, s, np.arange(1, len(used) + 1), x[used].ravel())
+        gmsh.model.mesh.addElementsByType(s, 2 if kind == "triangle" else 9, [], (cells + 1).ravel())
+    named = {}
+    for dim, tag in gmsh.model.getPhysicalGroups(0):
+        name = gmsh.model.getPhysicalName(dim, tag) or f"point{tag}"
+        ents = gmsh.model.getEntitiesForPhysicalGroup(dim, tag)
+        _, xyz, _ = gmsh.model.mesh.getNodes(0, int(ents[0]))
+        named[name] = np.asarray(xyz, dtype=float)[:3]
+    # the cells as one physical surface (model_to_mesh takes the physical groups, each cell once);
+    # points are kept as named points, not as vertex tags
+    gmsh.model.removePhysicalGroups([(d, t) for d, t in gmsh.model.getPhysicalGroups() if d in (0, 2)])
+    gmsh.model.addPhysicalGroup(2, [t for _, t in gmsh.model.getEntities(2)], _SURFACE_TAG, name=_SURFACE_NAME)
+    return named
+
+
+class _Unfit(Exception):
+    """Why a mesh file is not a surface shellwave can use (one line)."""
+
+
+def _triangles(gmsh) -> tuple[int, list[tuple[int, np.ndarray, np.ndarray]], np.ndarray]:
+    """The gmsh model's triangles: their type, per surface entity (tag, element tags, nodes (n, k)),
+    and the node coordinates by node tag."""
+    if len(gmsh.model.mesh.getElementTypes(3)):
+        raise _Unfit("it has volume elements; shellwave needs a surface of triangles")
+    types = [int(t) for t in gmsh.model.mesh.getElementTypes(2)]
+    if not types:
+        raise _Unfit("it has no surface elements; shellwave needs a surface of triangles")
+    if len(types) > 1 or types[0] not in _TRI:
+        names = [gmsh.model.mesh.getElementProperties(t)[0] for t in types]
+        raise _Unfit(f"it has {' and '.join(names)} elements; shellwave needs one kind of triangles (3-node or 6-node)")
+    etype = types[0]
+    k = 3 * _TRI[etype]
+    blocks = []
+    for _, e in gmsh.model.getEntities(2):
+        tags, nodes = gmsh.model.mesh.getElementsByType(etype, e)
+        if len(tags):
+            blocks.append((e, np.asarray(tags), np.asarray(nodes, dtype=np.int64).reshape(-1, k)))
+    ntags, coords, _ = gmsh.model.mesh.getNodes()
+    x = np.zeros((int(ntags.max()) + 1, 3))
+    x[ntags] = np.asarray(coords).reshape(-1, 3)
+    return etype, blocks, x
+
+
+def orientation_flips(tri: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Which triangles (vertex triples, (n, 3)) to flip so the surface is consistently oriented and,
+    where a connected part is closed, faces outward (positive enclosed volume); an open part keeps
+    the orientation most of its triangles have. Returns (flip mask, closed). Raises _Unfit for a
+    non-manifold or non-orientable surface."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+    n = len(tri)
+    a, b = tri.reshape(-1), tri[:, [1, 2, 0]].reshape(-1)
+    cell = np.repeat(np.arange(n), 3)
+    key = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    if counts.max() > 2:
+        raise _Unfit(f"it is not a manifold surface: {int(np.sum(counts > 2))} edge(s) shared by more than two triangles")
+    order = np.argsort(inv, kind="stable")
+    pair = counts[inv[order]] == 2
+    i0 = order[pair][0::2]
+    i1 = order[pair][1::2]
+    c0, c1 = cell[i0], cell[i1]
+    parity = ((a[i0] < b[i0]) == (a[i1] < b[i1])).astype(np.int64)  # same direction: one of the two flips
+    g = coo_matrix((parity + 1, (c0, c1)), shape=(n, n)).tocsr()
+    g = g + g.T
+    ncomp, comp = connected_components(g, directed=False)
+    flip = np.zeros(n, dtype=bool)
+    for k in range(ncomp):
+        start = int(np.argmax(comp == k))
+        nodes, pred = breadth_first_order(g, start, directed=False, return_predecessors=True)
+        if len(nodes) < 2:
+            continue
+        child, parent = nodes[1:], pred[nodes[1:]]
+        par = (np.asarray(g[child, parent]).ravel() - 1).astype(bool)  # parents come first in BFS order
+        for v, u, q in zip(child.tolist(), parent.tolist(), par.tolist()):
+            flip[v] = flip[u] ^ q
+    if np.any((flip[c0] ^ flip[c1]) != parity.astype(bool)):
+        raise _Unfit("it is not orientable (no consistent choice of normals, e.g. a Möbius strip)")
+    boundary = counts[inv] == 1
+    open_comp = np.zeros(ncomp, dtype=bool)
+    open_comp[np.unique(comp[cell[boundary]])] = True
+    x0, x1, x2 = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
+    vol = np.einsum("ij,ij->i", x0, np.cross(x1, x2)) * np.where(flip, -1.0, 1.0)
+    for k in range(ncomp):
+        part = comp == k
+        if open_comp[k] and np.sum(flip[part]) > np.sum(part) / 2:
+            flip[part] = ~flip[part]
+        elif not open_comp[k] and np.sum(vol[part]) < 0:
+            flip[part] = ~flip[part]
+    return flip, not bool(np.any(boundary))
+
+
+def _plain_problem(gmsh, path: Path) -> tuple[str, dict]:
+    """Load ``path`` into the current gmsh model and make it fit (rank 0): the checks, the
+    orientation (cells flipped in the model), the physical points. Returns (problem or "", info)."""
+    try:
+        named = _load_plain(gmsh, path)
+        etype, blocks, x = _triangles(gmsh)
+        tri = np.concatenate([nodes[:, :3] for _, _, nodes in blocks])
+        flip, closed = orientation_flips(tri, x)
+    except _Unfit as e:
+        return f"is not a mesh shellwave can use: {e}", {}
+    k = 0
+    for e, tags, nodes in blocks:
+        f = flip[k:k + len(tags)]
+        k += len(tags)
+        if f.any():
+            nodes = nodes.copy()
+            nodes[f] = nodes[f][:, _FLIP[etype]]
+            gmsh.model.mesh.removeElements(2, e)
+            gmsh.model.mesh.addElementsByType(e, etype, tags, nodes.ravel())
+    edges = float(np.max(np.linalg.norm(x[tri] - x[tri[:, [1, 2, 0]]], axis=2)))
+    return "", {"order": _TRI[etype], "closed": closed, "flipped": int(flip.sum()), "cells": len(tri),
+                "h": edges, "points": {k: v.tolist() for k, v in named.items()},
+                "vertices": x[np.unique(tri)]}
+
+
+def _point_problem(points: dict | None, vertices: np.ndarray, h: float) -> str:
+    for name, p in (points or {}).items():
+        d = float(np.min(np.linalg.norm(vertices - np.asarray(p, dtype=float), axis=1)))
+        if d > h:
+            return f"mesh.points.{name}: {list(p)} is {d:.3g} from the mesh's nearest node; it must lie on the surface (within one cell, {h:.3g})"
+    return ""
+
+
+def _plain_error(path: Path, err: str) -> InputError:
+    return InputError(_one_line(err if err.startswith("mesh.points") else
+                                f"mesh.file: '{path}'{' ' if err.startswith('is ') else ': '}{err}"))
+
+
+def _open_plain(gmsh, path: Path, points: dict | None) -> tuple[str, dict]:
+    if not path.is_file():
+        return "no such file", {}
+    try:
+        err, info = _plain_problem(gmsh, path)
+    except Exception as exc:  # gmsh's or meshio's reader
+        what = "gmsh surface mesh" if path.suffix == ".msh" else f"surface mesh (formats: {', '.join(MESH_FORMATS)})"
+        return f"is not a readable {what} ({type(exc).__name__}: {_one_line(exc)})", {}
+    return err or _point_problem(points, info["vertices"], info["h"]), info
+
+
+def _check_plain(path: Path, comm: MPI.Comm, points: dict | None) -> None:
+    err = ""
+    if comm.rank == 0:
+        with _gmsh_model("shellwave-check") as gmsh:
+            err, _ = _open_plain(gmsh, path, points)
+    err = comm.bcast(err, root=0)
+    if err:
+        raise _plain_error(path, err)
+
+
+def read_plain(path: str | Path, comm: MPI.Comm = MPI.COMM_WORLD, points: dict | None = None) -> Surface:
+    """A surface from a mesh file without shellwave's sidecar: a gmsh .msh (physical curves: the
+    boundary edges; physical points: named points) or any triangle mesh meshio reads. Triangles
+    are flipped where needed to make it consistently oriented and closed parts outward (logged).
+    ``points``: named points (name -> [x, y, z]) moved to the nearest mesh node. Kind "file";
+    params: the cells' ``order`` and largest edge ``size``."""
+    path = Path(path)
+    info, err = {}, ""
+    if comm.rank == 0:
+        with _gmsh_model("shellwave-plain") as gmsh:
+            err, info = _open_plain(gmsh, path, points)
+            info.pop("vertices", None)
+            mesh, tags, edges = _to_dolfinx(gmsh.model, comm, not err, err, lambda e: _plain_error(path, e))
+    else:
+        mesh, tags, edges = _to_dolfinx(None, comm, True, "", lambda e: _plain_error(path, e))
+    info = comm.bcast(info, root=0)
+    if info["flipped"]:
+        log.info("mesh.file: %s: flipped %d of %d triangles (consistent orientation%s)", path, info["flipped"],
+                 info["cells"], ", outward" if info["closed"] else "")
+    named = {k: np.asarray(v, dtype=np.float64) for k, v in info["points"].items()}
+    named.update(_snap_points(mesh, points or {}, path))
+    return Surface(mesh, "file", {"order": info["order"], "size": info["h"]}, named, info["closed"],
+                   tags if edges else None, edges)
+
+
+def _snap_points(mesh: dolfinx.mesh.Mesh, points: dict, path: Path) -> dict[str, np.ndarray]:
+    """The scene's named points moved to the nearest geometry node (collective)."""
+    out = {}
+    x = mesh.geometry.x
+    ncells = mesh.topology.index_map(2).size_local
+    h = mesh.comm.allreduce(float(np.max(mesh.h(2, np.arange(ncells, dtype=np.int32)))) if ncells else 0.0, op=MPI.MAX)
+    for name, p in points.items():
+        p = np.asarray(p, dtype=np.float64)
+        d = np.linalg.norm(x - p, axis=1) if len(x) else np.array([np.inf])
+        i = int(np.argmin(d))
+        best = mesh.comm.allreduce((float(d[i]), x[i].tolist() if len(x) else None), op=MPI.MIN)
+        if best[0] > h:
+            raise InputError(f"mesh.points.{name}: {p.tolist()} is {best[0]:.3g} from the mesh's nearest node; it must "
+                             f"lie on the surface (within one cell, {h:.3g})")
+        out[name] = np.asarray(best[1], dtype=np.float64)
+    return out
