@@ -35,4 +35,15 @@ def test_origin_region_arrives_at_zero_and_unreached_is_marked(sphere_p2):
     assert np.all(arr.peak[near] == 0.0) and np.all(arr.crossing[near] == 0.0)
     assert np.all(np.isinf(arr.peak[~near]))
     crossing, peak = arr.as_functions()
-    assert np.all(np.isfinite(peak.x.array)) and np.all(peak.x.array[~near] == -1.0)
+    assert np.all(peak.x.array[near] == 0.0) and np.all(np.isnan(peak.x.array[~near]))  # NaN: never reached
+
+
+def test_pulse_resolution_warns_below_three_cells():
+    from shellwave.driver.diagnostics import pulse_resolution
+    tele = {"model": "telegraph", "sigma": 0.1}       # FWHM 0.2355
+    assert pulse_resolution(tele, 0.078) == []       # 3.02 cells
+    (w,) = pulse_resolution(tele, 0.1)
+    assert w.startswith("pulse not resolved: the pulse (FWHM 2.355 σ) is 0.235 = 2.4 cells of h_max = 0.1")
+    fhn = {"model": "fhn", "gamma": 0.2}             # front 2 ln9 √2 γ = 1.243
+    assert pulse_resolution(fhn, 0.4) == [] and len(pulse_resolution(fhn, 3.0)) == 1
+

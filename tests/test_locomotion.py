@@ -9,7 +9,7 @@ import pytest
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.driver.locomotion import HEADER, firings, period, pulse_steps
+from shellwave.driver.locomotion import HEADER, firing_warnings, firings, period, pulse_steps
 
 
 def test_period_and_steps_of_a_known_signal():
@@ -22,6 +22,19 @@ def test_period_and_steps_of_a_known_signal():
     steps = pulse_steps(fire, t, v * t)
     assert np.allclose(steps[1:], v * T, rtol=1e-4)
     assert period([0.0]) is None and period([0.0, 3.0]) == 3.0
+    assert firing_warnings(fire, 0.5) == [] and firing_warnings([0.0], 0.5) == []
+
+
+def test_refiring_at_a_coarse_dt_is_flagged():
+    """c at the origin hovering about the threshold at dt = 2 (the reported T = 9.997): firings
+    a few steps apart are named, with the measured period; paced firings are not."""
+    t = np.arange(0.0, 60.0, 2.0)
+    c = 0.5 + 0.02 * np.sin(2 * np.pi * t / 6.0 + 0.3)  # 3 steps apart
+    fire = firings(t, c, 0.5)
+    w = firing_warnings(fire, 2.0)
+    assert len(w) == 1 and w[0].startswith("period not resolved:") and "under 5 steps of dt = 2" in w[0], w
+    assert f"T = {period(fire):.4g}" in w[0]
+    assert firing_warnings([0.0, 300.0, 576.0], 2.0) == []
 
 
 from conftest import TINY_WALKING as TINY  # noqa: E402  (the session's tiny walking run)
@@ -51,6 +64,7 @@ def test_walking_pipeline(walking_run):
     assert np.all(data["max_penetration"] < 0.05 * s["scene"]["shell"]["h"])
     assert np.all(data["patch_area"] > 0)
     loco = s["locomotion"]
+    assert loco["warnings"] == []  # one firing: no period to resolve
     assert loco["firing_times"][0] == 0.0 and abs(np.linalg.norm(loco["direction"]) - 1) < 1e-12
     assert np.isfinite(data["stored_energy"]).all()
 
@@ -67,8 +81,8 @@ def test_walking_one_and_two_ranks_agree(walking_run, tmp_path_factory):
     assert np.all(np.abs(a - b).max(axis=0) / scale < 1e-5), np.abs(a - b).max(axis=0) / scale
 
 
-@pytest.mark.slow  # a second walking run (make test-full)
-def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
+@pytest.mark.slow  # two more walking runs (make test-full)
+def test_split_and_kept_ground_jacobians_agree(tmp_path_factory):
     """The default chord on the ground ("split": the shell's Jacobian kept, the contact and
     friction part refreshed at every iteration) against the kept LU alone ("kept"): the same
     trajectory within the shell tolerance (benchmark: docs/results.md, Walking)."""
@@ -76,9 +90,13 @@ def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
     comm = MPI.COMM_WORLD
     base = tmp_path_factory.mktemp("kept") if comm.rank == 0 else None
     base = Path(comm.bcast(str(base) if base else None))
-    kept = run_coupled(scenes.load("walking-sphere", TINY + ["coupling.ground_jacobian=kept"]), base / "kept",
+    # at the scene's own friction slip (the session's tiny run has 10x: there the two differ by
+    # 1.2e-5 in max penetration, 10x the 1.2e-6 measured at the scene's slip)
+    tiny = [o for o in TINY if not o.startswith("ground.slip=")]
+    split = run_coupled(scenes.load("walking-sphere", tiny), base / "split", overwrite=True, comm=comm)
+    kept = run_coupled(scenes.load("walking-sphere", tiny + ["coupling.ground_jacobian=kept"]), base / "kept",
                        overwrite=True, comm=comm)
-    a = np.genfromtxt(walking_run / "locomotion.csv", delimiter=",", names=True)
+    a = np.genfromtxt(split / "locomotion.csv", delimiter=",", names=True)
     b = np.genfromtxt(kept / "locomotion.csv", delimiter=",", names=True)
     R = json.loads((kept / "summary.json").read_text())["scene"]["mesh"]["R"]
     # positions to 1e-6 R (the walked distance, in R, is ~1e-3 here: measured 2e-8 R apart),
@@ -88,7 +106,7 @@ def test_split_and_kept_ground_jacobians_agree(walking_run, tmp_path_factory):
         tol = 1e-6 * (1.0 if k == "distance" else R) if k in ("cx", "cy", "cz", "distance") else \
             1e-5 * max(np.abs(b[k]).max(), 1e-30)
         assert diff < tol, (k, diff, tol)
-    split_stats, kept_stats = (json.loads((d / "summary.json").read_text())["shell"] for d in (walking_run, kept))
+    split_stats, kept_stats = (json.loads((d / "summary.json").read_text())["shell"] for d in (split, kept))
     assert split_stats["ground_solves"] > 0 and kept_stats["ground_solves"] == 0
     # split assembles the ground's part alone ("ground" iterations; "fresh" after its first);
     # "kept" never builds it
@@ -136,3 +154,25 @@ def test_prism_scene_stands_at_its_defaults(tmp_path_factory):
     assert 0.7 < s["shell"]["min_area_ratio"] < 1.0
     data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
     assert np.all(np.abs(data["normal_force_over_weight"] - 1) < 2e-3), data["normal_force_over_weight"]
+
+
+def test_walking_figure_marks_an_unresolved_period(walking_run, tmp_path):
+    """Fig. 3a of the tiny walking run, and of a copy whose c at the origin re-fires every other
+    step: that one is marked (period_resolved = 0, a warning for the caller)."""
+    import shutil
+
+    from shellwave.driver.locomotion import WALKING_TABLE, walking_figure
+    bad = tmp_path / "refire"
+    shutil.copytree(walking_run, bad)
+    lines = (bad / "locomotion.csv").read_text().splitlines()
+    rows = [line.split(",") for line in lines[1:]]
+    for k, row in enumerate(rows):
+        row[HEADER.index("c_origin")] = "1.0" if k % 2 == 0 else "0.0"
+    (bad / "locomotion.csv").write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    warnings = []
+    table = walking_figure({("sphere", "sensitive"): walking_run, ("sphere", "insensitive"): bad},
+                           tmp_path / "fig3a.png", warnings=warnings)
+    assert (tmp_path / "fig3a.png").stat().st_size > 10_000
+    assert [len(r) for r in table] == [len(WALKING_TABLE)] * 2
+    assert [r[-1] for r in table] == [1.0, 0.0]
+    assert len(warnings) == 1 and warnings[0].startswith("sphere insensitive: period not resolved"), warnings

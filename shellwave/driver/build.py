@@ -13,10 +13,14 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from shellwave.config import schemes
 from shellwave.config.scenes import Scene
 from shellwave.errors import InputError
 from shellwave.geometry import meshes
 from shellwave.physics.reaction_diffusion import FitzHughNagumo, Telegraph
+from shellwave.solvers.petsc import check_options
+from shellwave.solvers.shell_ladder import CHORD
+from shellwave.solvers.timestepping import direct_solve_options, ts_options
 
 
 @dataclass
@@ -47,12 +51,44 @@ def released_solvers():
         PETSc.garbage_cleanup(obj.comm)
 
 
+def preflight(scene: Scene, comm=MPI.COMM_WORLD) -> None:
+    """What can be checked of a scene before its run creates anything (collective): its mesh file
+    (sidecar, cells, that the two match) and the PETSc options of the solvers it builds."""
+    if scene.mesh.file:
+        meshes.check_msh(scene.mesh.file, comm, points=scene.mesh.points)
+    check_petsc_options(scene, comm)
+
+
+# the shell's SNES as the coupled loop sets it up (KoiterShell's direct solve, the chord's Newton)
+_SHELL_SNES = {"snes_type": "newtonls", "snes_rtol": 1e-10, "snes_atol": 1e-12, "ksp_type": "preonly",
+               "pc_type": "lu", "pc_factor_mat_solver_type": "mumps", **CHORD}
+
+
+def check_petsc_options(scene: Scene, comm=MPI.COMM_WORLD) -> None:
+    """The command line's and the scene's PETSc options, tried on probe solvers of the kinds the
+    scene builds (solvers.petsc.check_options): the chemistry's TS (or the IMEX scheme's KSP;
+    leapfrog reads none), the shell's SNES and, with the volume term, its inner LU (``shell_sm_``)."""
+    ch = scene.chemistry
+    scheme = ch.scheme or schemes.default(ch.model)
+    chem = {k[len("chem_"):]: v for k, v in scene.petsc.items() if k.startswith("chem_")}
+    if scheme == "imex":
+        check_options(comm, "ksp", "chem_", direct_solve_options, chem)
+    elif scheme != "leapfrog":
+        check_options(comm, "ts", "chem_", lambda o: ts_options(scheme, ch.model == "telegraph", "chem_", o), chem)
+    if scene.shell is not None:
+        shell = {k[len("shell_"):]: v for k, v in scene.petsc.items() if k.startswith("shell_")}
+        check_options(comm, "snes", "shell_", lambda o: {**_SHELL_SNES, **o}, shell)
+        if scene.shell.mu_V > 0:
+            sm = {k[len("sm_"):]: v for k, v in shell.items() if k.startswith("sm_")}
+            check_options(comm, "ksp", "shell_sm_", direct_solve_options, sm)
+
+
 def build_surface(scene: Scene, comm=MPI.COMM_WORLD) -> meshes.Surface:
     m = scene.mesh
     if m.file:
         if not Path(m.file).is_file():
             raise InputError(f"mesh.file: '{m.file}' does not exist")
-        return meshes.read_msh(m.file, comm)
+        return meshes.read_msh(m.file, comm, points=m.points)
     try:
         return meshes.build(m.kind, size=m.size, order=m.order, comm=comm, **m.geometry())
     except ValueError as e:

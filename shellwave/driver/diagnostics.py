@@ -65,11 +65,12 @@ class ArrivalTimes:
         self._t, self._c = list(t), [np.asarray(ci, float).copy() for ci in c]
 
     def as_functions(self) -> tuple[fem.Function, fem.Function]:
-        """Crossing and peak times as Functions (NaN-free: never-reached nodes get -1)."""
+        """Crossing and peak times as Functions; NaN at nodes the wave never reached (ParaView
+        leaves them out of the colour range); written once, as one grid (series.write_static)."""
         out = []
         for name, data in (("arrival_crossing", self.crossing), ("arrival_peak", self.peak)):
             f = fem.Function(self.V, name=name)
-            f.x.array[:] = np.where(np.isfinite(data), data, -1.0)
+            f.x.array[:] = np.where(np.isfinite(data), data, np.nan)
             out.append(f)
         return out[0], out[1]
 
@@ -94,3 +95,23 @@ def gather_nodal(V: fem.FunctionSpace, *arrays: np.ndarray) -> tuple[np.ndarray,
         for o, v in zip(out, vals):
             o[g] = v
     return (Xg, *out)
+
+
+# cells of h_max across the pulse or front below which its speed is visibly off (the pulse-speed
+# mesh convergence: docs/results.md, Walking)
+MIN_CELLS = 3
+
+
+def pulse_resolution(chemistry: dict, h_max: float) -> list[str]:
+    """A warning when the mesh does not resolve the wave: fewer than MIN_CELLS cells (of the
+    largest cell diameter) across the telegraph pulse (the initial Gaussian's full width at
+    half maximum, 2.355 σ) or the FHN front (its 10–90 % width 2 ln 9 √2 γ). ``chemistry``: the
+    scene's [chemistry] table."""
+    if chemistry.get("model") == "fhn":
+        w, what = 2 * np.log(9) * np.sqrt(2) * float(chemistry["gamma"]), "FHN front (10–90 %, 2 ln9 √2 γ)"
+    else:
+        w, what = 2 * np.sqrt(2 * np.log(2)) * float(chemistry["sigma"]), "pulse (FWHM 2.355 σ)"
+    if w / h_max >= MIN_CELLS:
+        return []
+    return [f"pulse not resolved: the {what} is {w:.3g} = {w / h_max:.2g} cells of h_max = {h_max:.3g} "
+            f"(< {MIN_CELLS}; refine mesh.size)"]

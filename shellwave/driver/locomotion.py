@@ -7,14 +7,25 @@ counts as a firing at t = 0). The walking direction is the direction the wave sw
 along the ground: from the origin's foot point on the ground plane towards the reference
 centroid's. The net displacement of pulse k is the centroid's displacement along it
 between firings k and k + 1.
+
+A period is only measured when it is resolved in time: firings fewer than ``MIN_STEPS`` time
+steps apart (a coarse dt lets c at the origin hover about the threshold and cross it again
+and again: a walking run at dt = 2 reported T = 9.997 from such re-firings) are named in the
+summary's ``"warnings"`` (and logged), and so is a period of fewer than ``MIN_STEPS`` steps.
 """
 
 from __future__ import annotations
+
+import logging
 
 import numpy as np
 from mpi4py import MPI
 
 from shellwave.driver import shape
+
+log = logging.getLogger(__name__)
+
+MIN_STEPS = 5  # time steps per firing interval below which a period is not resolved
 
 HEADER = ["t", "cx", "cy", "cz", "distance", "normal_force_over_weight", "patch_area", "max_penetration",
           "stored_energy", "c_origin"]
@@ -61,8 +72,14 @@ class Tracker:
         T = period(fire)
         steps = pulse_steps(fire, r[:, 0], r[:, 4]) if len(r) else []
         after = r[r[:, 0] >= (fire[1] if len(fire) > 1 else 0.0)] if len(r) else r
+        dt = float(np.median(np.diff(r[:, 0]))) if len(r) > 1 else None
+        warnings = firing_warnings(fire, dt)
+        if self.comm.rank == 0:
+            for w in warnings:
+                log.warning("warning: %s", w)
         return {
             "direction": self.direction.tolist(), "firing_times": fire, "period": T,
+            "warnings": warnings,
             "period_note": "mean interval of firings after the first (the initial pulse is not paced)",
             "displacement_per_pulse_over_length": steps,
             "pulses": len(steps), "pulses_forward": int(sum(s > 0 for s in steps)),
@@ -93,23 +110,56 @@ def period(fire: list[float]) -> float | None:
     return float(fire[1] - fire[0]) if len(fire) == 2 else None
 
 
+def firing_warnings(fire: list[float], dt: float | None, min_steps: int = MIN_STEPS) -> list[str]:
+    """What makes the period of the firing times ``fire`` untrustworthy at time step ``dt``:
+    intervals of fewer than ``min_steps`` steps (re-firing while c hovers about the threshold,
+    not a paced pulse; a mean period of fewer than ``min_steps`` steps always has some)."""
+    if not dt or dt <= 0 or len(fire) < 2:
+        return []
+    gaps = np.diff(fire)
+    close = gaps < min_steps * dt
+    if not close.any():
+        return []
+    i = int(np.argmin(gaps))
+    T = period(fire)
+    return [f"period not resolved: {int(close.sum())} of {len(gaps)} firing intervals are under {min_steps} "
+            f"steps of dt = {dt:.4g} (shortest {gaps[i]:.4g} at t = {fire[i]:.4g}; measured T = {T:.4g}): "
+            "re-firing about the threshold, not paced pulses (reduce time.dt)"]
+
+
 def pulse_steps(fire: list[float], t: np.ndarray, distance: np.ndarray) -> list[float]:
     """Distance walked between consecutive firings."""
     return [float(np.interp(b, t, distance) - np.interp(a, t, distance)) for a, b in zip(fire[:-1], fire[1:])]
 
 
 WALKING_TABLE = ["shape", "mode", "period", "pulses", "pulses_forward", "mean_step_R", "distance_R",
-                 "max_penetration_over_h", "N_over_W_min", "N_over_W_max", "loop_wall_s"]
+                 "max_penetration_over_h", "N_over_W_min", "N_over_W_max", "loop_wall_s", "period_resolved"]
 
 
-def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
+def run_firing_warnings(out, summary: dict) -> list[str]:
+    """``firing_warnings`` of a finished walking run, from its locomotion.csv (all rows of a resumed
+    run): the firings of c at the origin and the run's time step."""
+    from pathlib import Path
+    data = np.genfromtxt(Path(out) / "locomotion.csv", delimiter=",", names=True)
+    data = np.atleast_1d(data)
+    if len(data) < 2:
+        return []
+    ch = summary["scene"]["chemistry"]
+    fire = firings(data["t"], data["c_origin"], ch["threshold"] * ch.get("C0", 1.0))
+    return firing_warnings(fire, float(np.median(np.diff(data["t"]))))
+
+
+def walking_figure(runs: dict, png, R: float = 25.0, warnings: list | None = None) -> list[list]:
     """Fig. 3a from finished runs: distance/R against t/T per shape, both modes on one axis,
     with the contact patch area and the max penetration/h below it.
 
     ``runs`` maps (shape, mode) to a run folder (a resumed run: its last summary), mode one of
     "sensitive", "insensitive" and "conservative" (sensitive with coupling.wave_form =
     "conservative"); each run's t is scaled by its own T; returns the
-    rows of WALKING_TABLE (rank 0 only: reads files, writes ``png``)."""
+    rows of WALKING_TABLE (rank 0 only: reads files, writes ``png``). A run whose period is not
+    resolved (``firing_warnings``: firings under MIN_STEPS steps apart) is marked in its legend
+    and the figure's title, has period_resolved = 0, and its warnings are appended to
+    ``warnings`` (prefixed with its shape and mode)."""
     from pathlib import Path
 
     import matplotlib
@@ -122,36 +172,47 @@ def walking_figure(runs: dict, png, R: float = 25.0) -> list[list]:
     fig, axes = plt.subplots(3, len(shapes), figsize=(5.5 * len(shapes), 8.5), squeeze=False, sharex="col",
                              gridspec_kw={"height_ratios": [2, 1, 1]})
     table = []
+    found = [] if warnings is None else warnings
+    n_before = len(found)
     for col, shp in enumerate(shapes):
         ax, ax_patch, ax_pen = axes[:, col]
-        T = float("nan")
+        column = []
         for mode, style in (("sensitive", "-"), ("insensitive", "--"), ("conservative", ":")):
             if (shp, mode) not in runs:
                 continue
             out = Path(runs[(shp, mode)])
             s = read_summary(out)
+            bad = run_firing_warnings(out, s)
+            found.extend(f"{shp} {mode}: {w}" for w in bad)
+            column.append((mode, style, out, s, bad))
+        # t / T where every run of the column has a resolved period, else t in R/γ for all
+        by_period = all(s["locomotion"]["period"] and not bad for *_, s, bad in column)
+        for mode, style, out, s, bad in column:
             loco = s["locomotion"]
             data = np.genfromtxt(out / "locomotion.csv", delimiter=",", names=True)
             ell = s["scene"]["mesh"].get("R") or s["scene"]["mesh"].get("a")
             h = s["scene"]["shell"]["h"]
             T = loco["period"] or float("nan")
-            x = data["t"] / T if np.isfinite(T) else data["t"]
+            x = data["t"] / T if by_period else data["t"] * s["scene"]["chemistry"]["gamma"] / R
             dist_R = data["distance"] * ell / R
-            ax.plot(x, dist_R, style, label=f"{mode} (T = {T:.4g})")
-            ax_patch.plot(x, data["patch_area"], style, lw=0.8, label=mode)
+            ax.plot(x, dist_R, style, label=f"{mode} (T = {T:.4g}{', not resolved' if bad else ''})")
+            ax_patch.plot(x, data["patch_area"] / R**2, style, lw=0.8, label=mode)
             ax_pen.plot(x, data["max_penetration"] / h, style, lw=0.8, label=mode)
             steps = [v * ell / R for v in loco["displacement_per_pulse_over_length"]]
             table.append([shp, mode, T, len(steps), loco["pulses_forward"],
                           float(np.mean(steps)) if steps else float("nan"), float(dist_R[-1]),
                           loco["max_penetration_over_h"], *loco["normal_force_over_weight_range"],
-                          s["wall_time"]["loop"]])
+                          s["wall_time"]["loop"], 0.0 if bad else 1.0])
         ax.set_ylabel("distance along the wave / R")
         ax.set_title(f"walking {shp}")
         ax.legend()
-        ax_patch.set_ylabel("contact patch area")
+        ax_patch.set_ylabel("contact patch area / R²")
         ax_patch.set_yscale("log")
         ax_pen.set_ylabel("max penetration / h")
-        ax_pen.set_xlabel("t / T" if np.isfinite(T) else "t")
+        ax_pen.set_xlabel("t / T" if by_period else "t / (R/γ)  (no resolved period)")
+    if len(found) > n_before:
+        fig.suptitle("warning: a period is not resolved\n(firings < %d steps apart, see the legend)"
+                     % MIN_STEPS, color="C3", fontsize=10)
     fig.tight_layout()
     fig.savefig(png, dpi=130)
     plt.close(fig)

@@ -97,7 +97,7 @@ def axisymmetric_profile(X: np.ndarray, x: np.ndarray, p0, *, nbins: int, comm=M
 # A node farther than this (relative to the reference size) from the profile at its θ: the
 # shape is not a surface of revolution any more, and a meridian profile (kymograph) of it is
 # a bin average of different meridians. Above what the coupled oocytes reach before they
-# refocus or buckle (docs/notes-runs.md, README "Coupled runs").
+# refocus or buckle (docs/notes-runs.md, docs/results.md "Coupled runs").
 ASYMMETRY_LIMIT = 0.05
 
 
