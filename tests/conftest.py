@@ -2,6 +2,7 @@
 every rank must build the same ones in the same order)."""
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -35,7 +36,8 @@ def sphere_p1():
 # built once, read by several tests (which must not write into their folders).
 TINY_COUPLED = ["mesh.size=0.3", "time.crossings=0", "time.dt=0.05", "time.t_end=0.3", "output.every=3",
                 "coupling.start_steps=1"]
-TINY_WALKING = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2"]
+# ground.slip 10x the scene's: settled in 13 overdamped steps instead of 35 (half the run's 73 s)
+TINY_WALKING = ["mesh.size=9.0", "time.dt=2.0", "time.t_end=8.0", "output.every=2", "ground.slip=0.001"]
 
 
 def _shared_dir(tmp_path_factory, comm, name):
@@ -61,6 +63,20 @@ def tiny_walking_run(tmp_path_factory, comm):
                        _shared_dir(tmp_path_factory, comm, "tiny-walking") / "world", overwrite=True, comm=comm)
 
 
+@pytest.fixture(scope="module")
+def work(tmp_path_factory, comm):
+    """(the tiny starfish scene, None, a folder for the module's runs): the coupled test files'
+    (most of their tests need no run)."""
+    from shellwave.config import scenes
+    return scenes.load("starfish", TINY_COUPLED), None, _shared_dir(tmp_path_factory, comm, "cpl")
+
+
+def summary_of(out):
+    """The summary of a run's last part (a resumed run's own, else summary.json)."""
+    from shellwave.driver.io import read_summary
+    return read_summary(out)
+
+
 @pytest.fixture
 def shared_tmp(tmp_path_factory, comm):
     """A temporary folder that is the same on every rank."""
@@ -83,6 +99,16 @@ def free_communicators(comm=MPI.COMM_WORLD) -> int:
     return len(made)
 
 
+def mpiexec() -> str:
+    """The mpiexec of this Python's environment (the mpich wheel's .venv/bin/mpiexec), else the one on
+    PATH (the dolfinx/dolfinx image's venv has none: its MPI is the system's)."""
+    here = Path(sys.executable).parent / "mpiexec"
+    found = str(here) if here.exists() else shutil.which("mpiexec")
+    if found is None:
+        pytest.skip("no mpiexec (neither beside this Python nor on PATH)")
+    return found
+
+
 def cli_command(*args, np=1) -> tuple[list[str], dict]:
     """The shellwave command line (under mpiexec for np > 1) and an environment without the
     parent's MPI variables, for a subprocess."""
@@ -90,7 +116,7 @@ def cli_command(*args, np=1) -> tuple[list[str], dict]:
         else [sys.executable, "-m", "shellwave.cli"]
     cmd = exe + list(args)
     if np > 1:
-        cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(np)] + cmd
+        cmd = [mpiexec(), "-n", str(np)] + cmd
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PMI_", "MPI", "HYDRA", "OMPI"))}
     return cmd, env
 
@@ -120,7 +146,7 @@ def run_cli(*args, cwd=None, np=1, timeout=600):
 
 
 # files that read a session run (tiny_coupled_run) go to the worker of its main user
-GROUP = {"test_plots": "test_coupling"}
+GROUP = {"test_plots": "test_coupled"}
 
 
 @pytest.hookimpl(wrapper=True)

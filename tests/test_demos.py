@@ -2,7 +2,7 @@
 writes is checked against a tolerance, not only its exit code and figure. In make test: the
 rigid-surface demo, serially and on 2 ranks (seconds); the coupled demos (minutes each, on 2
 ranks) are slow: make test-full runs them. Their code paths run in make test through
-test_coupling, test_locomotion and test_plots (run_coupled, walking_figure, the overview)."""
+test_coupled, test_splitting, test_locomotion and test_plots (run_coupled, walking_figure, the overview)."""
 
 import csv
 import os
@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import mpiexec
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMOS = sorted((ROOT / "demos").glob("demo_*.py"))
@@ -68,7 +70,7 @@ def _buckling(out: Path, np_: int) -> None:
 
 def _oocytes(out: Path, np_: int) -> None:
     """Starfish: the r_H peak travels at the wave speed γ away from the poles (measured 0.982 γ,
-    R² 1.0000 of the linear fit); the volume penalty and the symmetry hold as in test_coupling
+    R² 1.0000 of the linear fit); the volume penalty and the symmetry hold as in test_coupled
     (measured 3.6e-4 and 9.8e-3)."""
     rows = _rows(out / "demo_oocytes" / "speeds.csv")
     assert [r["scene"] for r in rows] == ["starfish"]
@@ -90,7 +92,7 @@ def test_demo_runs(demo, np_, tmp_path):
     env["SHELLWAVE_DEMO_QUICK"] = "1"
     cmd = [sys.executable, str(demo)]
     if np_ > 1:
-        cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(np_)] + cmd
+        cmd = [mpiexec(), "-n", str(np_)] + cmd
     r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "wrote" in r.stdout

@@ -31,21 +31,25 @@ def _without_wall_times(s):
     return s
 
 
-def _datasets(path: Path) -> dict[str, np.ndarray]:
+def _datasets(run: Path) -> dict[str, np.ndarray]:
+    """Every dataset of the run's HDF5 files (fields/*.h5, arrival.h5), by file and name."""
     out = {}
-    with h5py.File(path) as h:
-        h.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+    for path in sorted(run.glob("fields/*.h5")) + [run / "arrival.h5"]:
+        with h5py.File(path) as h:
+            h.visititems(lambda name, obj: out.__setitem__(f"{path.relative_to(run)}:{name}", obj[()])
+                         if isinstance(obj, h5py.Dataset) else None)
     return out
 
 
 def _assert_same_runs(a: Path, b: Path) -> None:
     sa, sb = (_without_wall_times(json.loads((d / "summary.json").read_text())) for d in (a, b))
     assert sa == sb
-    for name in ("fields.h5", "arrival.h5"):
-        da, db = _datasets(a / name), _datasets(b / name)
-        assert da.keys() == db.keys() and da
-        for k in da:
-            assert da[k].dtype == db[k].dtype and np.array_equal(da[k], db[k]), (name, k)  # bitwise: no NaN here
+    da, db = _datasets(a), _datasets(b)
+    assert da.keys() == db.keys() and any(k.startswith("fields/") for k in da)
+    for k in da:
+        assert da[k].dtype == db[k].dtype and np.array_equal(da[k], db[k], equal_nan=True), k  # NaN: never reached
+    for name in ("fields.xdmf", "arrival.xdmf"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
     csv = sorted(p.name for p in a.glob("*.csv"))
     assert csv == sorted(p.name for p in b.glob("*.csv")) and csv
     for name in csv:

@@ -12,7 +12,7 @@ are no scale for round-off: P = 1 strains the E = 3e6, t = 3 cylinder by ~1e-7, 
 round-off is 2.5e-9 of the octant's load P/4.)
 
 No Dirichlet conditions: the whole residual vector counts, boundary dofs included. Serial
-only (nothing here depends on the distribution); four compiled variants.
+only (nothing here depends on the distribution); four compiled variants, two of them slow.
 """
 
 import math
@@ -69,7 +69,9 @@ def _relative(sh):
     return abs(sh.energy_value()) / sh.scale[0], sh.residual_norm() / sh.scale[1]
 
 
-@pytest.mark.parametrize("chemistry", [False, True], ids=["plain", "activation-c0"])
+# the plain variants (no activation: θ̄ without the factor fb) are two more compiled shells,
+# 55 s of make test: make test-full runs them
+@pytest.mark.parametrize("chemistry", [pytest.param(False, marks=pytest.mark.slow), True], ids=["plain", "activation-c0"])
 @pytest.mark.parametrize("name", list(GEOMETRIES))
 def test_boundary_terms_at_rest(shells, name, chemistry):
     """u = 0 on a curved P2 mesh with clamped and symmetry edges: zero energy and residual."""

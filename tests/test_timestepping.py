@@ -1,5 +1,5 @@
 """The adaptive step's error estimator (shellwave.solvers.timestepping.StepController) on ODEs with
-known local errors; its use in the coupled driver is tested in test_coupling.py."""
+known local errors; its use in the coupled step is tested in test_splitting.py."""
 
 import math
 

@@ -297,7 +297,7 @@ class CoupledShell:
             sh.reuse_jacobian = True
         if its < 0:
             sh.u.x.array[:] = keep
-            log.info("start: Newton without the viscous term failed; starting from the overdamped state")
+            log.debug("start: Newton without the viscous term failed; starting from the overdamped state")
         else:
             log.info("start: equilibrium of the initial concentration in %d Newton iterations (no viscous term)", its)
         if sh.u_prev is not None:

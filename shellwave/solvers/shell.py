@@ -18,6 +18,7 @@ form of its own (``split_ground``), so a chord can keep the shell's part and ref
 
 from __future__ import annotations
 
+import logging
 import os
 import platform
 import time
@@ -64,6 +65,7 @@ def _jit_flags() -> list[str]:
 
 
 JIT = {"cffi_extra_compile_args": _jit_flags()}
+log = logging.getLogger("shellwave")
 
 
 @dataclass
@@ -125,6 +127,9 @@ class KoiterShell:
         self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
         self.energy = self._energy(clamped, symmetry, line_loads, surface_load, edge_moments)
         v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        # whether FFCx's cache holds these forms is not known before their signature is computed (the
+        # compile's first part): said always; a cached run passes in a second or two
+        log.info("compiling forms (first run of this scene: ~1 min)")
         self._R = fem.form(ufl.derivative(self.energy, self.u, v), jit_options=JIT)
         self._J = fem.form(ufl.derivative(ufl.derivative(self.energy, self.u, v), self.u, du), jit_options=JIT)
         self._E = fem.form(self.energy, jit_options=JIT)

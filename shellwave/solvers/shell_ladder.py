@@ -91,7 +91,7 @@ class ShellSolveLadder:
         rtol, atol, _, max_it = snes.getTolerances()
         if self.shell.opt.ground is not None:
             # Newton's last (quadratic) step lands far below rtol, a chord just below it: a decade
-            # lower makes the chord's contact force Newton's, for ≈ 2 more residuals
+            # lower makes the chord's contact force Newton's (docs/notes-coupling.md)
             rtol *= 0.1
         if its == 0:  # (f0: the residual the tolerance is relative to, if not this solve's first)
             self._chord_f = [] if f0 is None else [f0]
@@ -213,7 +213,7 @@ class ShellSolveLadder:
                           self.t, *self._chord_slow, attempts[k + 1] if k + 1 < len(attempts) else "none")
                 self.stats["slow_chords"] += 1
             elif k + 1 < len(attempts):
-                log.info("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,
+                log.debug("shell: %s iteration failed (%s) at t=%.4g; trying %s", how, reason, self.t,
                          attempts[k + 1])
         sh.u.x.array[:] = u_start
         self._refresh = True

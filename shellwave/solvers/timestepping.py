@@ -32,6 +32,28 @@ SCHEMES: dict[str, dict[str, object]] = {
 _LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
 
+def ts_options(scheme: str, linear: bool, prefix: str, petsc_options: dict | None) -> dict[str, object]:
+    """The options ImplicitTS sets under ``prefix`` for ``scheme`` (the scene's ``petsc_options``
+    over its defaults; the command line's stay in the database and win over both)."""
+    user_type = (petsc_options or {}).get("ts_type") or (PETSc.Options().getString(prefix + "ts_type") if PETSc.Options().hasName(prefix + "ts_type") else None)
+    # a user-chosen TS type replaces the whole scheme (its theta etc. would conflict)
+    defaults = {**({} if user_type else SCHEMES[scheme]), **_LU, "ts_adapt_type": "none"}
+    # Linear problems: one linear solve per stage is exact (ksponly: 2 residual
+    # assemblies per CN step instead of 3 with a Newton step). Nonlinear: Newton with
+    # a plain step (the FHN reaction is mild; a line search would waste assemblies).
+    if linear:
+        defaults.update({"snes_type": "ksponly"})
+    else:
+        defaults.update({"snes_type": "newtonls", "snes_linesearch_type": "basic"})
+    defaults.update(petsc_options or {})
+    return defaults
+
+
+def direct_solve_options(petsc_options: dict | None) -> dict[str, object]:
+    """The options IMEXBDF2's KSP sets (an LU by MUMPS unless the scene's say otherwise)."""
+    return {**_LU, **(petsc_options or {})}
+
+
 class ImplicitTS:
     """PETSc TS for F(t, y, ẏ) = 0 with F given as a UFL form.
 
@@ -73,17 +95,7 @@ class ImplicitTS:
 
         self.ts = PETSc.TS().create(comm)
         self.ts.setOptionsPrefix(prefix)
-        user_type = (petsc_options or {}).get("ts_type") or (PETSc.Options().getString(prefix + "ts_type") if PETSc.Options().hasName(prefix + "ts_type") else None)
-        # a user-chosen TS type replaces the whole scheme (its theta etc. would conflict)
-        defaults = {**({} if user_type else SCHEMES[scheme]), **_LU, "ts_adapt_type": "none"}
-        # Linear problems: one linear solve per stage is exact (ksponly: 2 residual
-        # assemblies per CN step instead of 3 with a Newton step). Nonlinear: Newton with
-        # a plain step (the FHN reaction is mild; a line search would waste assemblies).
-        if linear:
-            defaults.update({"snes_type": "ksponly"})
-        else:
-            defaults.update({"snes_type": "newtonls", "snes_linesearch_type": "basic"})
-        defaults.update(petsc_options or {})
+        defaults = ts_options(scheme, linear, prefix, petsc_options)
         self.ts.setIFunction(weak_callback(self._ifunction), fem_petsc.create_vector(V))
         self.ts.setIJacobian(weak_callback(self._ijacobian), self.A, self.A)
         self.ts.setTime(t0)
@@ -193,7 +205,7 @@ class IMEXBDF2:
         self.Mmat = fem_petsc.create_matrix(self._M)
         self.ksp = PETSc.KSP().create(V.mesh.comm)
         self.ksp.setOptionsPrefix(prefix)
-        set_from_options(self.ksp, prefix, {**_LU, **(petsc_options or {})})
+        set_from_options(self.ksp, prefix, direct_solve_options(petsc_options))
         self._scope = (prefix, dict(petsc_options or {}))  # for the factor, as in ImplicitTS
         self.x = fem_petsc.create_vector(V)
         self.x_prev = self.x.duplicate()
