@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 SERIAL_MARKS   ?= not slow
 PARALLEL_MARKS ?= parallel and not slow
 
-.PHONY: setup demo test test-full test-serial test-parallel verify report bench clean
+.PHONY: setup demo test test-full test-serial test-parallel paraview-check verify report bench docker-test clean
 
 setup: $(STAMP)
 
@@ -42,6 +42,12 @@ test-serial: $(STAMP)
 test-parallel: $(STAMP)
 	$(MPIEXEC) -n $(NP) $(PY) -m pytest -q --durations=10 -m "$(PARALLEL_MARKS)" -p no:cacheprovider $(PYTEST_ARGS)
 
+# ParaView's Xdmf3 reader on a written fields.xdmf, warped by u, coloured by c, rendered to PNG
+# (needs pvpython; xvfb-run without a display: apt-get install paraview xvfb)
+paraview-check: export SHELLWAVE_JIT_OPT ?= -O0
+paraview-check: $(STAMP)
+	$(PY) -m pytest -q -rs tests/test_paraview.py -p no:cacheprovider
+
 verify: $(STAMP)
 	$(VENV)/bin/shellwave verify --json results/verify.json
 
@@ -51,6 +57,13 @@ report: $(STAMP)
 # the coupled-loop benchmark of issue 4 (12–19 min on 2 ranks); the others: README, benchmarks/
 bench: $(STAMP)
 	$(MPIEXEC) -n $(NP) $(PY) benchmarks/coupled_starfish.py
+
+# the tests in the official dolfinx/dolfinx:v0.11.0 image (docker/Dockerfile), where Docker exists
+DOCKER ?= docker
+docker-test:
+	@$(DOCKER) info >/dev/null 2>&1 || { echo "docker-test: no Docker engine here ('$(DOCKER) info' failed: the development machines have none); run it where Docker is installed and running"; exit 1; }
+	$(DOCKER) build -f docker/Dockerfile -t shellwave-test .
+	$(DOCKER) run --rm shellwave-test
 
 clean:
 	rm -rf results .pytest_cache

@@ -21,9 +21,9 @@ import shellwave  # noqa: F401
 from mpi4py import MPI
 
 from shellwave.config import scenes
-from shellwave.driver.coupled import build_coupled, load_checkpoint, restore_checkpoint, run_coupled
-from shellwave.driver.diagnostics import ArrivalTimes
-from shellwave.driver.build import build_surface, released_solvers
+from shellwave.driver import checkpoint
+from shellwave.driver.build import released_solvers
+from shellwave.driver.coupled import CoupledRun, run_coupled
 
 
 def residual_plus_solve(cs, comm) -> tuple[float, float]:
@@ -58,11 +58,9 @@ def unit_at_end(scene, out, comm) -> tuple[float, float]:
     """The run's final state (its end-of-run checkpoint) on a fresh CoupledShell: one solve there
     leaves a Jacobian and its LU, then the unit is timed."""
     with released_solvers() as hold:
-        meta, data = load_checkpoint(out, comm)
-        surface = build_surface(scene, comm)
-        hold(surface.mesh)
-        cs = build_coupled(scene, surface)
-        restore_checkpoint(cs, ArrivalTimes(cs.chem.V, scene.chemistry.threshold), meta, data)
+        run = CoupledRun(scene, out, comm=comm, hold=hold, resume=checkpoint.load(out, comm))
+        run.resume()
+        cs = run.cs
         cs.equilibrate(cs.chem.c.x.array, predict=False)
         return residual_plus_solve(cs, comm)
 

@@ -34,8 +34,8 @@ def main(out: str) -> None:
     alpha, A_C = sc.chemistry.alpha, sc.shell.A_C
     V = fem.functionspace(mesh, ("Lagrange", sc.chemistry.degree))
     W = fem.functionspace(mesh, ("Lagrange", sc.shell.degree, (3,)))
-    X, ts, vs = read_series(f"{out}/fields.h5", "v")
-    _, _, us = read_series(f"{out}/fields.h5", "u")
+    X, ts, vs = read_series(f"{out}/fields.xdmf", "v")
+    _, _, us = read_series(f"{out}/fields.xdmf", "u")
     dist, idx = cKDTree(X).query(V.tabulate_dof_coordinates())  # file nodes -> dofs (P2 on P2)
     if dist.max() > 1e-10:
         sys.exit("telegraph_drain: the written nodes are not the dofs (chemistry and shell degree = geometry order)")
@@ -47,12 +47,12 @@ def main(out: str) -> None:
     estimate = fem.form(-A_C * v * v * a1 * ufl.dx)
     I = []
     for k in range(len(ts)):
-        v.x.array[:], u.x.array[:] = vs[k][idx, 0], us[k][idx].ravel()
+        v.x.array[:], u.x.array[:] = vs[k][idx], us[k][idx].ravel()
         I.append(fem.assemble_scalar(total))
     rows = []
     for k in range(len(ts) - 1):
         dt.value = ts[k + 1] - ts[k]
-        v.x.array[:] = 0.5 * (vs[k][idx, 0] + vs[k + 1][idx, 0])
+        v.x.array[:] = 0.5 * (vs[k][idx] + vs[k + 1][idx, 0])
         u.x.array[:], u2.x.array[:] = us[k][idx].ravel(), us[k + 1][idx].ravel()
         rhs = fem.assemble_scalar(rate)
         u.x.array[:] = 0.5 * (us[k][idx] + us[k + 1][idx]).ravel()

@@ -5,7 +5,7 @@
 Runs walking-sphere and walking-sphere-insensitive (or reads finished runs) and reports per
 mode the wave period T (summary.json "locomotion"; the default t_end passes the second
 firing, ≈ 280) and the first pulse's speed in the
-reference frame: a least-squares fit of the first 0.5-crossing time (arrival.h5) against the
+reference frame: a least-squares fit of the first 0.5-crossing time (arrival.xdmf) against the
 polar distance R·θ from the origin, in distance windows that start past the initial pulse
 (3σ = 15) and end where the front is at t ≈ 200 (≈ 40); and the median local speed 1/|∇a|
 in the same windows, in the reference metric and in the metric the front crossed (the
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shellwave.driver.io import linear_triangles, read_series, read_summary
+from shellwave.driver.io import field_names, linear_triangles, read_mesh, read_series, read_static, read_summary
 
 WINDOWS = ((10.0, 20.0), (15.0, 25.0), (15.0, 30.0), (20.0, 30.0))
 
@@ -47,21 +47,14 @@ def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict
     time a taken per sub-triangle in the reference metric and, where the run wrote u, in the
     metric the front crossed: the deformed triangle at the time the front passed it (u
     interpolated between outputs at the mean arrival of its nodes)."""
-    import h5py
-
-    with h5py.File(run / "arrival.h5", "r") as f:
-        T = f["Mesh/mesh/topology"][:]
+    T = read_mesh(run / "arrival.xdmf")[1]
     if T.shape[1] != 6:
         return {}
     # each P2 triangle as its 4 sub-triangles, so that the local gradient sees the P2 nodes
     tris = linear_triangles(T)
     x = {"reference": X[tris]}
-    has_u = False
-    if (run / "fields.h5").is_file():
-        with h5py.File(run / "fields.h5", "r") as f:
-            has_u = "u" in f.get("Function", {})
-    if has_u:
-        _, times, U = read_series(run / "fields.h5", "u")
+    if (run / "fields.xdmf").is_file() and "u" in field_names(run / "fields.xdmf"):
+        _, times, U = read_series(run / "fields.xdmf", "u")
         times, U = np.asarray(times), np.stack(U)
         te = np.clip(a[tris].mean(axis=1), times[0], times[-1])
         k = np.clip(np.searchsorted(times, te) - 1, 0, len(times) - 2)
@@ -84,8 +77,7 @@ def local_speeds(run: Path, X: np.ndarray, a: np.ndarray, d: np.ndarray) -> dict
 def front_speed(run: Path) -> dict:
     s = read_summary(run)  # a resumed run: the whole run's firings and period
     p0 = np.asarray(s["chemistry"]["origin"], float)
-    X, _, values = read_series(run / "arrival.h5", "arrival_crossing")
-    a = values[-1].ravel()
+    X, a = read_static(run / "arrival.xdmf", "arrival_crossing")  # NaN: never reached
     d = polar_distance(X, p0)
     ok = np.isfinite(a) & (a >= 0)
     loco = s.get("locomotion") or {}  # a rigid-sphere run (fhn-sphere) has none

@@ -21,7 +21,8 @@ import numpy as np
 import shellwave  # noqa: F401  (MPI before PETSc)
 from mpi4py import MPI
 
-from shellwave.driver.coupled import load_checkpoint, run_coupled
+from shellwave.driver import checkpoint
+from shellwave.driver.coupled import run_coupled
 
 MODES = ("kept", "split")
 
@@ -34,7 +35,7 @@ def main():
     a = p.parse_args()
     comm = MPI.COMM_WORLD
     src, out = Path(a.src), Path(a.out)
-    meta, _ = load_checkpoint(src, comm)
+    meta, _ = checkpoint.load(src, comm)
     t0, dt = float(meta["t"]), float(meta["scene"]["time"]["dt"])
     t_end = t0 + a.steps * dt
     rows = {}

@@ -40,7 +40,7 @@ from mpi4py import MPI
 from shellwave.config import scenes
 from shellwave.driver import dispatch, shape
 from shellwave.driver.coupled import run_coupled
-from shellwave.driver.io import read_series
+from shellwave.driver.io import read_series, read_static
 
 # %% [markdown]
 # ## Parameters
@@ -76,7 +76,7 @@ if comm.rank == 0:
 
     s = json.loads((out / "summary.json").read_text())
     p0 = np.asarray(s["chemistry"]["origin"], float)
-    X, times, U = read_series(out / "fields.h5", "u")
+    X, times, U = read_series(out / "fields.xdmf", "u")
     rows = []   # per output: t, ring θ, dominant m, |c_m|, next |c|, wavelength
     for t, u in zip(times, U):
         rings = shape.azimuthal_pattern(X, X + u, p0, width=0.5 * scene.mesh.size)
@@ -92,10 +92,10 @@ if comm.rank == 0:
         else int(np.argmax(rows[:, 3]))
 
     def arrival_at(out_dir, name, angle):
-        Xa, _, T = read_series(out_dir / "arrival.h5", name)
+        Xa, T = read_static(out_dir / "arrival.xdmf", name)  # NaN: never reached
         ang = np.arccos(np.clip(Xa[:, 2] / np.linalg.norm(Xa, axis=1), -1, 1))
         sel = np.abs(ang - angle) < 0.5 * scene.mesh.size
-        t = T[-1][sel, 0]
+        t = T[sel]
         return float(np.mean(t[t >= 0])) if np.any(t >= 0) else float("nan")
 
     arrivals = []

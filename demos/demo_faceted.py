@@ -38,7 +38,7 @@ from shellwave.geometry import geodesics
 from shellwave.geometry import polyhedra
 from shellwave.config import scenes
 from shellwave.driver.coupled import run_coupled
-from shellwave.driver.io import read_series, write_csv
+from shellwave.driver.io import read_static, write_csv
 from shellwave.verify.arrival import refocusing_modes
 
 # %% [markdown]
@@ -76,8 +76,7 @@ if comm.rank == 0:
     rows, modes = [], {}
     fig, axes = plt.subplots(1, len(runs), figsize=(3.6 * len(runs), 3.6), squeeze=False)
     for ax, (name, (scene, out)) in zip(axes[0], runs.items()):
-        X, _, T = read_series(out / "arrival.h5", "arrival_peak")
-        T = T[-1][:, 0]
+        X, T = read_static(out / "arrival.xdmf", "arrival_peak")  # NaN: never reached
         s = json.loads((out / "summary.json").read_text())
         p0 = np.asarray(s["chemistry"]["origin"], float)
         surf = types.SimpleNamespace(kind=scene.mesh.kind, params=s["mesh"]["params"])

@@ -134,7 +134,7 @@ if comm.rank == 0:
     # cross-section outlines in the plane through the axis (|y| small), at a few times
     fig, axes = plt.subplots(1, len(runs), figsize=(4.5 * len(runs), 4.5), squeeze=False)
     for ax, (name, (scene, out)) in zip(axes[0], runs.items()):
-        X, times, U = read_series(out / "fields.h5", "u")
+        X, times, U = read_series(out / "fields.xdmf", "u")
         band = np.abs(X[:, 1]) < 0.6 * scene.mesh.size
         for i in np.linspace(0, len(times) - 1, 5).astype(int):
             x = X[band] + U[i][band]
