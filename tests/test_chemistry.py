@@ -229,3 +229,28 @@ def test_fhn_carry_with_area_concentrates_c_and_w_and_its_history(sphere_p2):
     assert np.max(np.abs(chem.c.x.array - c_before)) > 1e-2
     chem.step()
     assert np.all(np.isfinite(chem.c.x.array))
+
+
+@pytest.mark.parametrize("rate", ["outgoing", "literal", "rest"])
+def test_initial_rates_as_documented(rate):
+    """chemistry.initial_rate: c_t(s, 0) for the three readings of the initial data (docs/model.md §1.4)."""
+    from shellwave.physics.reaction_diffusion import gaussian_pulse
+
+    s = np.linspace(0.0, 1.0, 11)
+    sigma, C0, gamma = 0.2, 1.5, 2.0
+    c0, v0 = gaussian_pulse(lambda x: x, sigma=sigma, C0=C0, gamma=gamma, rate=rate)
+    g = C0 * np.exp(-s**2 / (2 * sigma**2))
+    assert np.allclose(c0(s), g)
+    expected = {"outgoing": gamma * s / sigma**2 * g, "literal": s * g, "rest": 0 * s}[rate]
+    assert np.allclose(v0(s), expected, rtol=1e-14, atol=0)
+    # outgoing is -γ ∂_s c: check against a centred difference
+    if rate == "outgoing":
+        h = 1e-6
+        assert np.allclose(v0(s[1:-1]), -gamma * (c0(s[1:-1] + h) - c0(s[1:-1] - h)) / (2 * h), rtol=1e-6)
+
+
+def test_initial_rate_refused_when_unknown():
+    from shellwave.config.scenes import from_dict
+
+    with pytest.raises(InputError, match=r"chemistry.initial_rate.*outgoing.*literal.*rest"):
+        from_dict({"name": "x", "chemistry": {"initial_rate": "inward"}})

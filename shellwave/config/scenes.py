@@ -24,6 +24,10 @@ from shellwave.errors import InputError
 from shellwave.config.geometry import KINDS, LENGTH_MAX, LENGTH_MIN, check_params, smallest_length
 
 
+# the telegraph's initial rates c_t(x, 0) (physics/reaction_diffusion.gaussian_pulse)
+INITIAL_RATES = ("outgoing", "literal", "rest")
+
+
 def _spec(default, *, lo=None, hi=None, choices=None, lo_open=False, doc="", unit="", **extra):
     """A schema entry: default, range or choices, and for docs/scenes.md (config/reference.py)
     its meaning ``doc`` and ``unit`` (L: the mesh's length unit, T: time, ℓ: the scene's length,
@@ -211,8 +215,13 @@ class ChemistrySection(Section):
     sigma: float = _spec(0.15, lo=0.0, lo_open=True, unit="L",
                          doc="σ: width of the initial Gaussian c = C₀ exp(−s²/(2σ²)), s the distance to the origin")
     C0: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e6, unit="c",  # beyond: the state overflows (1e300 did)
-                      doc="C₀: amplitude of the initial pulse (telegraph: with the outgoing velocity "
-                          "c_t = γ (s/σ²) c; fhn: w = 0)")
+                      doc="C₀: amplitude of the initial pulse (telegraph: with the rate chemistry.initial_rate; "
+                          "fhn: w = 0)")
+    initial_rate: str = _spec("outgoing", choices=INITIAL_RATES,
+                              doc="telegraph: the initial rate c_t(x, 0). outgoing = −γ ∂_s c = γ (s/σ²) c (one ring "
+                                  "moving out, c ≥ 0); literal = C₀ s exp(−s²/(2σ²)), the paper's text as written "
+                                  "(no γ/σ²: 1/(γ/σ²) of outgoing, 1/25 at σ = 0.2); rest = 0 (c splits into an "
+                                  "outgoing and an incoming ring)")
     distance: str = _spec("auto", choices=("auto", "polar", "geodesic", "euclidean"),
                           doc="the distance s to the origin of the initial pulse and of the arrival reference d/γ: "
                               "polar = great circle (sphere), geodesic = exact by unfolding (sphere, sharp cube and "

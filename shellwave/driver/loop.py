@@ -96,7 +96,7 @@ class SceneRun:
             self.stepper = self.build()
             self.chem = self.stepper.chem if hasattr(self.stepper, "chem") else self.stepper
             model = self.chem.model
-            c0, v0 = gaussian_pulse(self.dist, sigma=ch.sigma, C0=ch.C0,
+            c0, v0 = gaussian_pulse(self.dist, sigma=ch.sigma, C0=ch.C0, rate=ch.initial_rate,
                                     gamma=model.gamma if model.name == "telegraph" else None)
             self.chem.set_initial(c0, v0)
         self.t_end = end_time(scene, self.dist, self.chem.V)

@@ -19,6 +19,7 @@ import ufl
 from dolfinx import fem
 from petsc4py import PETSc
 
+from shellwave.config.scenes import INITIAL_RATES
 from shellwave.physics.surface import Metric, dirichlet_energy_density, mass_density
 
 
@@ -71,12 +72,15 @@ def weak_form(model: Model, g: Metric, y, ydot, tests, dx, dx_reaction, k: dict)
 
 
 def gaussian_pulse(distance: Callable[[np.ndarray], np.ndarray], *, sigma: float, C0: float = 1.0,
-                   gamma: float | None = None) -> tuple[Callable, Callable | None]:
+                   gamma: float | None = None, rate: str = "outgoing") -> tuple[Callable, Callable | None]:
     """Initial data of docs/model.md §1.4 from a distance function s(x) to the origin.
 
-    c(x,0) = C0 exp(-s²/2σ²); for the telegraph equation the outgoing velocity
-    c_t(x,0) = -γ ∂_s c = γ (s/σ²) c(x,0), which keeps c ≥ 0 as the ring expands.
+    c(x,0) = C0 exp(-s²/2σ²); for the telegraph equation (``gamma`` given) c_t(x,0) by ``rate``:
+    "outgoing" -γ ∂_s c = γ (s/σ²) c(x,0), which keeps c ≥ 0 as the ring expands; "literal"
+    C0 s exp(-s²/2σ²), the paper's text read as written (no γ/σ²); "rest" 0 (two rings, in and out).
     """
+    if rate not in INITIAL_RATES:
+        raise ValueError(f"rate: expected one of {', '.join(INITIAL_RATES)}, got {rate!r}")
     memo: dict = {}
 
     def dist(x):
@@ -95,6 +99,9 @@ def gaussian_pulse(distance: Callable[[np.ndarray], np.ndarray], *, sigma: float
 
     def v0(x):
         s = dist(x)
-        return gamma * s / sigma**2 * C0 * np.exp(-(s**2) / (2 * sigma**2))
+        if rate == "rest":
+            return np.zeros_like(s)
+        factor = gamma / sigma**2 if rate == "outgoing" else 1.0
+        return factor * s * C0 * np.exp(-(s**2) / (2 * sigma**2))
 
     return c0, v0
