@@ -199,17 +199,38 @@ def test_matrix_free_operator_with_a_kept_lu():
     assert np.max(np.abs(sh.u.x.array - ref.u.x.array)) < 1e-8
 
 
-def test_jit_flags_follow_the_cpu_and_the_environment(monkeypatch):
-    import platform
-    from shellwave.solvers import shell
-    monkeypatch.delenv("SHELLWAVE_JIT_OPT", raising=False)
-    monkeypatch.setattr(platform, "machine", lambda: "x86_64")
-    monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3 | {"sse2"})
-    assert shell._jit_flags() == ["-O2", "-march=x86-64-v3", "-g0"]
-    monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3 - {"avx2"})  # an older CPU: no AVX2 code
-    assert shell._jit_flags() == ["-O1", "-g0"]
-    monkeypatch.setattr(platform, "machine", lambda: "aarch64")
-    monkeypatch.setattr(shell, "_cpu_flags", lambda: shell._V3)
-    assert shell._jit_flags() == ["-O1", "-g0"]
-    monkeypatch.setenv("SHELLWAVE_JIT_OPT", "-O3 -ffp-contract=off")
-    assert shell._jit_flags() == ["-O3", "-ffp-contract=off", "-g0"]
+def test_jacobian_is_the_derivative_of_the_residual(free_sphere):
+    """The Jacobian assembled in parts (hinges, cells) against central differences of the
+    residual at a deformed state, pinned rows included (their diagonal 1 once, not per part)."""
+    from dolfinx.fem import petsc as fem_petsc
+
+    from shellwave.solvers.shell import pin_points
+    from shellwave.verify.shells import SPHERE_PINS
+    sh = free_sphere
+    assert len(sh._J) == 2 and "viscous increment" in sh.terms
+    keep_bcs, sh.bcs = sh.bcs, pin_points(sh.V, SPHERE_PINS)
+    try:
+        sh.u_prev.x.array[:] = 0.0
+        sh.u.interpolate(lambda x: 0.05 * np.vstack([np.sin(3 * x[1]), x[0] * x[2], np.cos(2 * x[0]) - 1]))
+        x = sh.u.x.petsc_vec.copy()
+        d_fun = sh.u.copy()
+        d_fun.interpolate(lambda x: np.vstack([x[1] * x[2], np.sin(2 * x[2]), x[0] ** 2]))
+        d = d_fun.x.petsc_vec
+        pinned = np.concatenate([bc.dof_indices()[0][: bc.dof_indices()[1]] for bc in sh.bcs])
+        sh.assemble_jacobian(x)
+        Jd = d.duplicate()
+        # the pinned rows are the identity (the residual there is x - 0), the columns zeroed
+        sh.A.mult(d, Jd)
+        assert len(pinned) and np.allclose(Jd.array[pinned], d.array[pinned], rtol=1e-12, atol=0)
+        d.array[pinned] = 0.0
+        sh.A.mult(d, Jd)
+        eps = 1e-6
+        bp, bm = fem_petsc.create_vector(sh.V), fem_petsc.create_vector(sh.V)
+        sh.assemble_residual(x + eps * d, bp)
+        sh.assemble_residual(x - eps * d, bm)
+        fd = (bp - bm) / (2 * eps)
+        err = (fd - Jd).norm() / Jd.norm()
+        assert err < 1e-8, err  # (1.6e-10 measured: round-off of the difference)
+    finally:
+        sh.bcs = keep_bcs
+        sh.u.x.array[:] = 0.0

@@ -18,15 +18,13 @@ form of its own (``split_ground``), so a chord can keep the shell's part and ref
 
 from __future__ import annotations
 
-import logging
-import os
-import platform
 import time
 import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 import ufl
+from dolfinx import cpp as _cpp
 from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
@@ -36,36 +34,9 @@ from shellwave.errors import InputError, SolverError
 from shellwave.physics import loads
 from shellwave.physics.koiter import (Activation, Material, ShellConstants,
                                       kinematics, koiter_energy)
+from shellwave.solvers.jit import JIT, compile_forms
 from shellwave.solvers.volume_penalty import VolumePenalty
 from shellwave.solvers.petsc import reason_name, scoped_options, set_from_options, weak_callback
-
-
-# -O2 -march=x86-64-v3 (AVX2 + FMA) only where this CPU has those instructions: faster assembly;
-# the flags are part of the JIT cache's key, so a cache shared with an older CPU cannot hand it
-# AVX2 code (-march=native could). -O1 elsewhere: compiles faster than -O2, assembles as fast
-# without the wider instructions. SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its
-# coarse meshes) replaces the choice. Timings: docs/notes-shell.md.
-_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
-
-
-def _cpu_flags() -> set[str]:
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next((set(line.split(":", 1)[1].split()) for line in f if line.startswith("flags")), set())
-    except OSError:
-        return set()
-
-
-def _jit_flags() -> list[str]:
-    if "SHELLWAVE_JIT_OPT" in os.environ:
-        return os.environ["SHELLWAVE_JIT_OPT"].split() + ["-g0"]
-    if platform.machine() in ("x86_64", "AMD64") and _V3 <= _cpu_flags():
-        return ["-O2", "-march=x86-64-v3", "-g0"]
-    return ["-O1", "-g0"]
-
-
-JIT = {"cffi_extra_compile_args": _jit_flags()}
-log = logging.getLogger("shellwave")
 
 
 @dataclass
@@ -127,20 +98,24 @@ class KoiterShell:
         self.dS = ufl.Measure("dS", domain=mesh, metadata=md)
         self.energy = self._energy(clamped, symmetry, line_loads, surface_load, edge_moments)
         v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
-        # whether FFCx's cache holds these forms is not known before their signature is computed (the
-        # compile's first part): said always; a cached run passes in a second or two
-        log.info("compiling forms (first run of this scene: ~1 min)")
-        self._R = fem.form(ufl.derivative(self.energy, self.u, v), jit_options=JIT)
-        self._J = fem.form(ufl.derivative(ufl.derivative(self.energy, self.u, v), self.u, du), jit_options=JIT)
-        self._E = fem.form(self.energy, jit_options=JIT)
-        # the ground's part of the Jacobian alone: a chord keeps the shell's part and refreshes
-        # this one at every iteration (the contact and stick/slip pattern change within a step)
-        self._J_ground = None
+        residual = ufl.derivative(self.energy, self.u, v)
+        # the Jacobian as one form per integral type (the hinges' interior-facet part is the
+        # largest C file): compiled side by side, assembled one after the other into one matrix
+        jacobian = _by_integral_type(ufl.derivative(residual, self.u, du))
+        ground = None
         if self._E_ground is not None and self.opt.split_ground_jacobian:
+            # the ground's part of the Jacobian alone: a chord keeps the shell's part and refreshes
+            # this one at every iteration (the contact and stick/slip pattern change within a step);
             # times ±1: added to or taken from an assembled matrix of the full pattern
             self._ground_sign = fem.Constant(mesh, PETSc.ScalarType(1.0))
-            self._J_ground = fem.form(self._ground_sign * ufl.derivative(
-                ufl.derivative(self._E_ground, self.u, v), self.u, du), jit_options=JIT)
+            ground = self._ground_sign * ufl.derivative(ufl.derivative(self._E_ground, self.u, v), self.u, du)
+        # largest first: the hinges' Jacobian, then the rest of it
+        ufl_forms = [*jacobian[::-1], residual, self.energy] + ([ground] if ground is not None else [])
+        compile_forms(mesh.comm, ufl_forms, JIT, what="shell forms")
+        self._J = [fem.form(a, jit_options=JIT) for a in jacobian]
+        self._R = fem.form(residual, jit_options=JIT)
+        self._E = fem.form(self.energy, jit_options=JIT)
+        self._J_ground = None if ground is None else fem.form(ground, jit_options=JIT)
         self._point_loads = self._locate_point_loads(point_loads)
         self._setup_volume()
         self._setup_snes()
@@ -232,7 +207,7 @@ class KoiterShell:
     # -- SNES ------------------------------------------------------------------------------
     def _setup_snes(self):
         comm = self.mesh.comm
-        self.A = fem_petsc.create_matrix(self._J)
+        self.A = _create_matrix(self._J)
         self._A_body = None  # the full Jacobian less the ground's part (made at the first assembly)
         self.b = fem_petsc.create_vector(self.V)
         self.x = fem_petsc.create_vector(self.V)
@@ -351,7 +326,10 @@ class KoiterShell:
         """A ← the Jacobian at x (the volume penalty's sparse part and low-rank factor included)."""
         self.assign(x)
         self.A.zeroEntries()
-        fem_petsc.assemble_matrix(self.A, self._J, self.bcs)
+        for a in self._J:
+            # (BC rows: the diagonal is inserted, not added, so once per part still gives 1)
+            fem_petsc.assemble_matrix(self.A, a, self.bcs)
+            self.A.assemble(PETSc.Mat.AssemblyType.FLUSH)
         if self._volume is not None:  # 2μ_V (V - V̄) d²V into the sparse part (the rank-one part below)
             self._volume.assemble_second_derivative()
         self.A.assemble()
@@ -487,6 +465,25 @@ class KoiterShell:
         fem_petsc.assign(self.u, self.x)
         self._residual(self.snes, self.x, self.b)
         return self.b.norm()
+
+
+def _by_integral_type(form: ufl.Form) -> list[ufl.Form]:
+    """``form`` as [cells and boundary edges, interior edges (the hinges)], the empty left out:
+    assembled in this order, the sums are DOLFINx's for the whole form, bit for bit."""
+    inner = [i for i in form.integrals() if i.integral_type() == "interior_facet"]
+    rest = [i for i in form.integrals() if i.integral_type() != "interior_facet"]
+    return [ufl.Form(p) for p in (rest, inner) if p]
+
+
+def _create_matrix(forms: list[fem.Form]) -> PETSc.Mat:
+    """A matrix with the union of the forms' sparsity patterns (they share the function spaces)."""
+    V = forms[0].function_spaces
+    maps = [W.dofmap.index_map for W in V]
+    pattern = _cpp.la.SparsityPattern(V[0].mesh.comm, maps, [W.dofmap.index_map_bs for W in V])
+    for a in forms:
+        _cpp.fem.build_sparsity_pattern(pattern, a._cpp_object)
+    pattern.finalize()
+    return _cpp.la.petsc.create_matrix(V[0].mesh.comm, pattern, None)
 
 
 class _ShermanMorrison:
