@@ -38,12 +38,15 @@ def test_origin_region_arrives_at_zero_and_unreached_is_marked(sphere_p2):
     assert np.all(peak.x.array[near] == 0.0) and np.all(np.isnan(peak.x.array[~near]))  # NaN: never reached
 
 
-def test_pulse_resolution_warns_below_three_cells():
+@pytest.mark.parametrize("chemistry, resolved, coarse", [
+    ({"model": "telegraph", "sigma": 0.1, "degree": 2}, 0.2, 0.25),    # FWHM 0.2355: 1.18 / 0.94 cells
+    ({"model": "telegraph", "sigma": 0.1, "degree": 1}, 0.11, 0.13),   # 2.14 / 1.81 cells
+    ({"model": "fhn", "gamma": 0.2, "degree": 2}, 1.81, 2.22),         # front 1.243: 0.69 / 0.56 cells
+    ({"model": "fhn", "gamma": 0.2, "degree": 1}, 0.45, 0.69)])        # 2.76 / 1.80 cells
+def test_pulse_resolution_by_model_and_degree(chemistry, resolved, coarse):
+    """The thresholds of the convergence tables (docs/performance.md, "Resolution"): the walking
+    sphere's mesh sizes 1 and 1.5 (h_max 1.81, 2.22) either side of FHN P2's."""
     from shellwave.driver.diagnostics import pulse_resolution
-    tele = {"model": "telegraph", "sigma": 0.1}       # FWHM 0.2355
-    assert pulse_resolution(tele, 0.078) == []       # 3.02 cells
-    (w,) = pulse_resolution(tele, 0.1)
-    assert w.startswith("pulse not resolved: the pulse (FWHM 2.355 σ) is 0.235 = 2.4 cells of h_max = 0.1")
-    fhn = {"model": "fhn", "gamma": 0.2}             # front 2 ln9 √2 γ = 1.243
-    assert pulse_resolution(fhn, 0.4) == [] and len(pulse_resolution(fhn, 3.0)) == 1
-
+    assert pulse_resolution(chemistry, resolved) == []
+    (w,) = pulse_resolution(chemistry, coarse)
+    assert w.startswith("pulse not resolved: the ") and f"for P{chemistry['degree']}" in w, w

@@ -103,8 +103,9 @@ def test_units_and_resolution_without_a_run(tmp_path):
     sc = plots.scales(s)
     assert sc["ell"] == 25.0 and sc["name"] == "R" and abs(sc["tau"] - 125.0) < 1e-12
     assert abs(sc["speed"] - 0.2 * 1.02 / 2**0.5) < 1e-12
+    s["mesh"]["h_max"] = 2.2  # front 1.24 = 0.56 cells of P2 (the scene's default degree)
     assert plots.resolution_warnings(tmp_path, s)[0].startswith("pulse not resolved: the FHN front")
-    s["mesh"]["h_max"] = 0.4  # front 1.24 = 3.1 cells
+    s["mesh"]["h_max"] = 1.8  # 0.69 cells
     assert plots.resolution_warnings(tmp_path, s) == []
     s["scene"]["chemistry"] = {"model": "telegraph", "gamma": 1.0, "sigma": 0.2}
     s["mesh"] = {"kind": "cube", "params": {"L": 2.0}, "h_max": 0.1}  # FWHM 0.47 = 4.7 cells

@@ -97,9 +97,9 @@ def gather_nodal(V: fem.FunctionSpace, *arrays: np.ndarray) -> tuple[np.ndarray,
     return (Xg, *out)
 
 
-# cells of h_max across the pulse or front below which its speed is visibly off (the pulse-speed
-# mesh convergence: docs/results.md, Walking)
-MIN_CELLS = 3
+# cells of h_max across the pulse or front from which its speed on the rigid surface is within
+# 2 % of the mesh-converged speed, by (model, degree of c): docs/performance.md, "Resolution"
+MIN_CELLS = {("telegraph", 1): 2.0, ("telegraph", 2): 1.0, ("fhn", 1): 2.5, ("fhn", 2): 0.65}
 
 
 def pulse_resolution(chemistry: dict, h_max: float) -> list[str]:
@@ -107,11 +107,13 @@ def pulse_resolution(chemistry: dict, h_max: float) -> list[str]:
     largest cell diameter) across the telegraph pulse (the initial Gaussian's full width at
     half maximum, 2.355 σ) or the FHN front (its 10–90 % width 2 ln 9 √2 γ). ``chemistry``: the
     scene's [chemistry] table."""
-    if chemistry.get("model") == "fhn":
+    model, degree = chemistry.get("model", "telegraph"), int(chemistry.get("degree", 2))
+    if model == "fhn":
         w, what = 2 * np.log(9) * np.sqrt(2) * float(chemistry["gamma"]), "FHN front (10–90 %, 2 ln9 √2 γ)"
     else:
         w, what = 2 * np.sqrt(2 * np.log(2)) * float(chemistry["sigma"]), "pulse (FWHM 2.355 σ)"
-    if w / h_max >= MIN_CELLS:
+    need = MIN_CELLS[(model, degree)]
+    if w / h_max >= need:
         return []
     return [f"pulse not resolved: the {what} is {w:.3g} = {w / h_max:.2g} cells of h_max = {h_max:.3g} "
-            f"(< {MIN_CELLS}; refine mesh.size)"]
+            f"(< {need:g} for P{degree}: its speed is likely > 2 % off; refine mesh.size)"]
