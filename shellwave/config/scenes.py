@@ -126,7 +126,7 @@ def _check(section: str, f, value):
 
 
 def _length(doc: str):
-    """A length of the surface (gmsh meshes LENGTH_MIN…LENGTH_MAX reliably; 1e300 overflowed)."""
+    """A length of the surface (gmsh meshes LENGTH_MIN…LENGTH_MAX reliably, config/geometry.py)."""
     return _spec(None, lo=LENGTH_MIN, hi=LENGTH_MAX, unit="L", doc=doc)
 
 
@@ -214,7 +214,7 @@ class ChemistrySection(Section):
                "mesh.points for a file) or a point [x, y, z] on the surface (within one cell)"})
     sigma: float = _spec(0.15, lo=0.0, lo_open=True, unit="L",
                          doc="σ: width of the initial Gaussian c = C₀ exp(−s²/(2σ²)), s the distance to the origin")
-    C0: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e6, unit="c",  # beyond: the state overflows (1e300 did)
+    C0: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e6, unit="c",  # beyond: the state can overflow
                       doc="C₀: amplitude of the initial pulse (telegraph: with the rate chemistry.initial_rate; "
                           "fhn: w = 0)")
     initial_rate: str = _spec("outgoing", choices=INITIAL_RATES,
@@ -247,7 +247,7 @@ class ShellSection(Section):
     ``viscosity`` (η/Δt) in units of Y h / ℓ², ℓ the scene's length (sphere R, cube L,
     prism edge a), so the paper's table values go in as they are (μ_V = 24 for the oocytes)."""
     _name = "shell"
-    Y: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e12, unit="Y",  # SI moduli fit; 1e300 overflows the energy
+    Y: float = _spec(1.0, lo=0.0, lo_open=True, hi=1e12, unit="Y",  # SI moduli fit; beyond, the energy can overflow
                      doc="Young's modulus (its unit is the stress unit; only ratios to it matter: μ_V, viscosity, "
                          "ground.rho·g)")
     h: float = _spec(0.05, lo=0.0, lo_open=True, unit="L",
@@ -263,7 +263,7 @@ class ShellSection(Section):
     degree: int = _spec(2, lo=1, hi=2, doc="Lagrange degree of the displacement u")
     beta: float = _spec(20.0, lo=1.0, hi=1000.0,
                         doc="β: C0 interior-penalty weight of the hinge term β D/(2 h_E) ∫ (θ − θ̄)² on interior "
-                            "edges (10–40 gave the same results)")
+                            "edges (the results hardly depend on it: docs/notes-shell.md, \"CIP penalty β\")")
     quadrature_degree: int = _spec(4, lo=2, hi=8, doc="quadrature degree of the shell's energy integrals")
     viscosity: float = _spec(0.0, lo=0.0, unit="Y h/ℓ²",
                              doc="η/Δt of the viscous increment η/(2Δt) ‖u − uⁿ‖²: each shell solve one overdamped "

@@ -27,7 +27,7 @@ __all__ = ["JIT", "jit_flags", "compile_forms", "cached"]
 
 log = logging.getLogger("shellwave")
 
-# -O1: compiles the shell's forms in 2/3 of -O2's time and assembles as fast (docs/performance.md,
+# -O1: compiles the shell's forms faster than -O2 and assembles them as fast (docs/performance.md,
 # "Cold start"); -march=x86-64-v3 (AVX2 + FMA) only where this CPU has those instructions. The
 # flags are part of the JIT cache's key, so a cache shared with an older CPU cannot hand it AVX2
 # code (-march=native could). SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its coarse

@@ -72,10 +72,10 @@ def weak_callback(method):
 
 # -- options checked before a run --------------------------------------------------------------
 # PETSc reads some options only where they apply, some as late as the first factorisation inside
-# the first time step (-chem_pc_factor_mat_solver_type, -chem_mat_mumps_icntl_14): a bad value
-# there stopped a run with a traceback after its output folder had been written into. A probe
-# solver of the same kind, with the same defaults, on a tiny system, reads them all in
-# milliseconds; PETSc itself decides what it accepts.
+# the first time step (-chem_pc_factor_mat_solver_type, -chem_mat_mumps_icntl_14), so a bad
+# value would stop a run only after its output folder is written. A probe solver of the same
+# kind, with the same defaults, on a tiny system, reads them all cheaply before the run; PETSc
+# itself decides what it accepts.
 
 # options that print (monitors, views) are left out of the probe: its solves are not the user's
 _PRINTING = re.compile(r"monitor|view|converged_reason|_log|_info|_test")
