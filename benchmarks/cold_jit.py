@@ -21,11 +21,10 @@ CHILD = r"""
 import json, sys, time
 import shellwave
 from shellwave.config import scenes
+from shellwave.driver.build import build_surface
 from shellwave.driver.coupled import build_coupled
-from shellwave.geometry import meshes
 scene = scenes.load(sys.argv[1], sys.argv[2:])
-m = scene.mesh
-surface = meshes.build(m.kind, size=m.size, order=m.order, R=m.R)
+surface = build_surface(scene)
 t0 = time.perf_counter()
 cs = build_coupled(scene, surface)
 build = time.perf_counter() - t0

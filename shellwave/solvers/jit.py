@@ -129,8 +129,11 @@ def _compile_forked(forms: list[ufl.Form], p_ffcx: dict, p_jit: dict, workers: i
                 finally:
                     os._exit(code)
             running[pid] = time.perf_counter()
-        pid, status = os.wait()
-        if pid in running:
+        # only our own children: os.wait() could reap a process someone else started
+        ended = [(pid, status) for pid in running for pid_, status in [os.waitpid(pid, os.WNOHANG)] if pid_]
+        if not ended:
+            time.sleep(0.05)
+        for pid, status in ended:
             log.debug("  a form compiled in %.1f s", time.perf_counter() - running.pop(pid))
             failed += os.waitstatus_to_exitcode(status) != 0
     return failed

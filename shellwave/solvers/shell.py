@@ -327,7 +327,8 @@ class KoiterShell:
         self.assign(x)
         self.A.zeroEntries()
         for a in self._J:
-            # (BC rows: the diagonal is inserted, not added, so once per part still gives 1)
+            # (BC rows: the diagonal is inserted, not added, so once per part still gives 1; PETSc
+            # needs a flush between those inserts and the next part's adds)
             fem_petsc.assemble_matrix(self.A, a, self.bcs)
             self.A.assemble(PETSc.Mat.AssemblyType.FLUSH)
         if self._volume is not None:  # 2μ_V (V - V̄) d²V into the sparse part (the rank-one part below)
