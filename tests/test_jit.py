@@ -13,7 +13,9 @@ pytestmark = pytest.mark.parallel
 
 def test_jit_flags_follow_the_cpu_and_the_environment(monkeypatch):
     import platform
+    import sysconfig
     monkeypatch.delenv("SHELLWAVE_JIT_OPT", raising=False)
+    monkeypatch.setattr(sysconfig, "get_config_var", lambda key: "clang" if key == "CC" else None)
     monkeypatch.setattr(platform, "machine", lambda: "x86_64")
     monkeypatch.setattr(jit, "_cpu_flags", lambda: jit._V3 | {"sse2"})
     assert jit.jit_flags() == ["-O1", "-march=x86-64-v3", "-g0"]
@@ -22,6 +24,9 @@ def test_jit_flags_follow_the_cpu_and_the_environment(monkeypatch):
     monkeypatch.setattr(platform, "machine", lambda: "aarch64")
     monkeypatch.setattr(jit, "_cpu_flags", lambda: jit._V3)
     assert jit.jit_flags() == ["-O1", "-g0"]
+    # gcc: its two slowest passes on the kernels cut short (clang knows neither option)
+    monkeypatch.setattr(sysconfig, "get_config_var", lambda key: "gcc -pthread" if key == "CC" else None)
+    assert jit.jit_flags() == ["-O1", "--param=max-combine-insns=2", "-fno-dse", "-g0"]
     monkeypatch.setenv("SHELLWAVE_JIT_OPT", "-O3 -ffp-contract=off")
     assert jit.jit_flags() == ["-O3", "-ffp-contract=off", "-g0"]
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import platform
+import sysconfig
 import time
 import warnings
 from pathlib import Path
@@ -30,8 +31,10 @@ log = logging.getLogger("shellwave")
 # -O1: compiles the shell's forms faster than -O2 and assembles them as fast (docs/performance.md,
 # "Cold start"); -march=x86-64-v3 (AVX2 + FMA) only where this CPU has those instructions. The
 # flags are part of the JIT cache's key, so a cache shared with an older CPU cannot hand it AVX2
-# code (-march=native could). SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its coarse
-# meshes) replaces the choice.
+# code (-march=native could). With gcc, two passes that take most of its time on FFCx's long
+# straight-line kernels are cut short (RTL combine to pairs of instructions, no dead-store
+# elimination): faster compiles, the same arithmetic. SHELLWAVE_JIT_OPT (e.g. "-O0", what
+# `make test` uses on its coarse meshes) replaces the choice.
 _V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
 
 
@@ -47,9 +50,10 @@ def jit_flags() -> list[str]:
     """The C compiler's flags for the shell's forms (see above)."""
     if "SHELLWAVE_JIT_OPT" in os.environ:
         return os.environ["SHELLWAVE_JIT_OPT"].split() + ["-g0"]
+    gcc = ["--param=max-combine-insns=2", "-fno-dse"] if "gcc" in str(sysconfig.get_config_var("CC")) else []
     if platform.machine() in ("x86_64", "AMD64") and _V3 <= _cpu_flags():
-        return ["-O1", "-march=x86-64-v3", "-g0"]
-    return ["-O1", "-g0"]
+        return ["-O1", "-march=x86-64-v3", *gcc, "-g0"]
+    return ["-O1", *gcc, "-g0"]
 
 
 JIT = {"cffi_extra_compile_args": jit_flags()}
