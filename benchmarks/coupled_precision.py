@@ -1,11 +1,15 @@
 """Work–precision of the coupled loop: shell tolerance and time step against error and time.
 
-    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5] [--only-adaptive | --only-tol]
+    python benchmarks/coupled_precision.py [--size 0.15] [--crossings 0.5] [--only-adaptive | --only-tol | --only-multirate] [--plot PNG]
 
 The starfish scene; the reference is the run with the smallest dt and the tightest shell
-tolerance. Error measures: max |Δ r_H|/R over the kymograph (common output times), |Δ max c|
-at the end, |Δ volume error|. Splitting (lie vs strang) and the adaptive step (time.adaptive,
-largest substep 0.16, tolerances 1e-2 … 1e-4) are part of the sweep.
+tolerance. Error measures: max |Δκ| R over the kymograph (the curvature along the meridian at
+the common output times; over the whole run, dominated by the refocusing at the far pole, and
+over t ≤ 1.6 R/γ, before it), the arrival time of the pulse's peak at every node (median and
+largest |ΔT| γ/R), |Δ max c| at the end. Splitting (lie vs strang) and the adaptive step (time.adaptive,
+largest substep 0.16, tolerances 1e-2 … 1e-4) and multirate steps (coupling.shell_every = 2, 4,
+8: the shell solved at every k-th chemistry step) are part of the sweep. ``--plot`` draws the
+kymograph error against the loop's wall time (work–precision).
 """
 
 import argparse
@@ -22,6 +26,13 @@ from shellwave.config import scenes
 from shellwave.driver.coupled import run_coupled
 
 
+def arrival(out):
+    """The peak's arrival time at every node (serial runs on one mesh: the same node order)."""
+    import h5py
+    with h5py.File(out / "arrival.h5") as f:
+        return f["arrival_peak"][...].ravel()
+
+
 def load(out):
     s = json.loads((out / "summary.json").read_text())
     k = np.loadtxt(out / "kymograph.csv", delimiter=",", skiprows=1)
@@ -35,47 +46,95 @@ def main():
     p.add_argument("--out", default="results/bench-coupled-precision")
     p.add_argument("--only-adaptive", dest="only", action="store_true", help="the reference and the adaptive runs")
     p.add_argument("--only-tol", dest="only_tol", action="store_true", help="the reference and the shell tolerances at dt 0.04")
+    p.add_argument("--only-multirate", dest="only_mr", action="store_true",
+                   help="the reference, dt 0.02/0.04/0.08 and the multirate runs at dt 0.02 and 0.04")
+    p.add_argument("--plot", help="write the work–precision plot (PNG) of the runs")
+    p.add_argument("--reuse", action="store_true", help="keep the runs whose summary.json exists (same code!)")
     a = p.parse_args()
     comm = MPI.COMM_WORLD
     base = Path(a.out)
     T = 0.16  # output interval (a multiple of every dt below)
     t_end = T * round(a.crossings * math.pi / T)  # pole to pole is π R/γ (R = γ = 1); all runs end together
-    # (splitting, dt, shell_rtol, adaptive tolerance or None); adaptive runs: dt is the largest substep
-    runs = [("strang", 0.01, 1e-8, None), ("strang", 0.04, 1e-8, None), ("strang", 0.04, 1e-5, None),
-            ("strang", 0.04, 1e-3, None), ("strang", 0.04, 1e-2, None), ("strang", 0.04, 3e-2, None),
-            ("strang", 0.04, 1e-1, None), ("strang", 0.02, 1e-3, None),
-            ("strang", 0.08, 1e-3, None), ("lie", 0.04, 1e-3, None), ("lie", 0.02, 1e-3, None),
-            ("strang", 0.16, 1e-3, 1e-2), ("strang", 0.16, 1e-3, 1e-3), ("strang", 0.16, 1e-3, 1e-4)]
+    # (splitting, dt, shell_rtol, adaptive tolerance or None, shell_every); adaptive runs: dt is
+    # the largest substep
+    runs = [("strang", 0.01, 1e-8, None, 1), ("strang", 0.04, 1e-8, None, 1), ("strang", 0.04, 1e-5, None, 1),
+            ("strang", 0.04, 1e-3, None, 1), ("strang", 0.04, 1e-2, None, 1), ("strang", 0.04, 3e-2, None, 1),
+            ("strang", 0.04, 1e-1, None, 1), ("strang", 0.02, 1e-3, None, 1),
+            ("strang", 0.08, 1e-3, None, 1), ("lie", 0.04, 1e-3, None, 1), ("lie", 0.02, 1e-3, None, 1),
+            ("strang", 0.16, 1e-3, 1e-2, 1), ("strang", 0.16, 1e-3, 1e-3, 1), ("strang", 0.16, 1e-3, 1e-4, 1),
+            ("strang", 0.04, 1e-3, None, 2), ("strang", 0.04, 1e-3, None, 4),
+            ("strang", 0.02, 1e-3, None, 2), ("strang", 0.02, 1e-3, None, 4), ("strang", 0.02, 1e-3, None, 8)]
     if a.only:
         runs = [runs[0]] + [r for r in runs[1:] if r[3] is not None]
     elif a.only_tol:
-        runs = [runs[0]] + [r for r in runs[1:] if r[0] == "strang" and r[1] == 0.04 and r[3] is None]
+        runs = [runs[0]] + [r for r in runs[1:] if r[0] == "strang" and r[1] == 0.04 and r[3] is None and r[4] == 1]
+    elif a.only_mr:
+        runs = [runs[0]] + [r for r in runs[1:] if r[0] == "strang" and r[2] == 1e-3 and r[3] is None]
     res = []
-    for split, dt, tol, atol in runs:
-        name = f"{split}-dt{dt}-tol{tol:g}" + (f"-adaptive{atol:g}" if atol else "")
+    for split, dt, tol, atol, every in runs:
+        name = f"{split}-dt{dt}-tol{tol:g}" + (f"-adaptive{atol:g}" if atol else "") + (f"-every{every}" if every > 1 else "")
         extra = ["time.adaptive=true", f"time.tol={atol}"] if atol else []
+        extra += [f"coupling.shell_every={every}"] if every > 1 else []
         sc = scenes.load("starfish", [f"mesh.size={a.size}", f"time.dt={dt}", "time.crossings=0",
                                       f"time.t_end={t_end}",
                                       f"output.every={round(T / dt)}", f"coupling.shell_rtol={tol}",
                                       f"coupling.splitting={split}", *extra])
-        out = run_coupled(sc, base / name, overwrite=True, comm=comm)
+        out = base / name
+        if not (a.reuse and (out / "summary.json").exists()):
+            out = run_coupled(sc, out, overwrite=True, comm=comm)
         s, k = load(out)
-        res.append((name, split, dt, tol, s, k))
-    ref = res[0]
+        res.append((name, split, dt, tol, every, s, k))
+    ref = res[0][-2:]
     rows = []
-    for name, split, dt, tol, s, k in res:
-        n = min(len(k), len(ref[5]))
-        err_k = float(np.max(np.abs(k[:n, 1:] - ref[5][:n, 1:])))
-        err_c = abs(s["diagnostics"]["max_c_final"] - ref[4]["diagnostics"]["max_c_final"])
-        rows.append({"run": name, "splitting": split, "dt": dt, "shell_rtol": tol, "loop_s": s["wall_time"]["loop"],
+    for name, split, dt, tol, every, s, k in res:
+        n = min(len(k), len(ref[1]))
+        err_k = float(np.max(np.abs(k[:n, 1:] - ref[1][:n, 1:])))
+        early = ref[1][:n, 0] <= 1.6 + 1e-9
+        err_k_early = float(np.max(np.abs(k[:n][early, 1:] - ref[1][:n][early, 1:])))
+        dT = np.abs(arrival(base / name) - arrival(base / res[0][0]))
+        dT = dT[np.isfinite(dT)]
+        err_c = abs(s["diagnostics"]["max_c_final"] - ref[0]["diagnostics"]["max_c_final"])
+        rows.append({"run": name, "splitting": split, "dt": dt, "shell_rtol": tol, "shell_every": every,
+                     "shell_solves": s["shell"]["shell_solves"],
+                     "multirate_defect_max": s["shell"].get("multirate_defect_max"),
+                     "loop_s": s["wall_time"]["loop"],
                      "per_step_s": s["wall_time"]["per_step"],
                      "shell_its_per_solve": s["shell"]["mean_iterations_per_solve"],
-                     "jacobian_refreshes": s["shell"]["jacobian_refreshes"], "kymograph_err": err_k, "max_c_err": err_c,
+                     "jacobian_refreshes": s["shell"]["jacobian_refreshes"], "kymograph_err": err_k, "kymograph_err_early": err_k_early,
+                     "arrival_err_median": float(np.median(dT)), "arrival_err_max": float(dT.max()), "max_c_err": err_c,
                      "substeps": s["shell"].get("substeps", s["steps"]), "rejected": s["shell"].get("rejected_substeps", 0)})
     if comm.rank == 0:
         for r in rows:
             print(json.dumps(r))
         (base / "precision.json").write_text(json.dumps(rows, indent=1))
+        if a.plot:
+            plot(rows[1:], a.plot, f"starfish, {res[0][-2]['mesh']['cells']} triangles, t ≤ {t_end:g} R/γ, "
+                 f"{comm.size} rank(s)")
+
+
+def plot(rows, path, title):
+    """Error against the loop's wall time, one line per chemistry dt through its shell_every:
+    the shape (curvature kymograph before the refocusing) and the chemistry (arrival times)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
+    panels = [("kymograph_err_early", "max |κ − κ_ref| R along the meridian, t ≤ 1.6 R/γ"),
+              ("arrival_err_median", "median |T − T_ref| γ/R of the peak's arrival")]
+    for ax, (key, label) in zip(axes, panels):
+        for dt in sorted({r["dt"] for r in rows if r["shell_rtol"] == 1e-3 and r["splitting"] == "strang"}):
+            rr = sorted((r for r in rows if r["dt"] == dt and r["shell_rtol"] == 1e-3 and r["splitting"] == "strang"
+                         and "adaptive" not in r["run"]), key=lambda r: r["shell_every"])
+            line, = ax.loglog([r["loop_s"] for r in rr], [r[key] for r in rr], "o-", label=f"Δt = {dt:g}")
+            for r in rr:
+                ax.annotate(f"k={r['shell_every']}", (r["loop_s"], r[key]), textcoords="offset points",
+                            xytext=(4, 4), fontsize=8, color=line.get_color())
+        ax.set_xlabel("wall time of the coupled loop (s)")
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(title="chemistry step Δt; k: the shell\nsolved every k steps", fontsize=8, title_fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=150)
 
 
 if __name__ == "__main__":

@@ -246,3 +246,19 @@ def test_a_run_summary_carries_the_resolution_warning(starfish_run):
     s = json.loads((out / "summary.json").read_text())
     h, sigma = s["mesh"]["h_max"], s["scene"]["chemistry"]["sigma"]
     assert (len(s["warnings"]) == 1) == (2.3548 * sigma / h < 3) and all("not resolved" in w for w in s["warnings"])
+
+
+def test_multirate_resume_equals_uninterrupted(work, comm):
+    """coupling.shell_every = 2, interrupted after step 4 (between two solves: the step since
+    the last solve, its time and u are in the checkpoint): the resumed run solves at step 5
+    as the uninterrupted one does, and ends equal to it."""
+    _, _, base = work
+    sc = TIGHT + ["coupling.shell_every=2", "time.checkpoint_every=2"]
+    full = run_coupled(scenes.load("starfish", sc), base / "mr-full", comm=comm)
+    part = run_coupled(scenes.load("starfish", sc), base / "mr-part", comm=comm, stop_after=4)
+    run_coupled(None, comm=comm, resume=part)
+    a, b = _summary(full), _summary(part)
+    assert b["resumed_from_step"] == 4 and a["shell"]["shell_solves"] == b["shell"]["shell_solves"]
+    assert a["shell"]["multirate_defect_max"] == pytest.approx(b["shell"]["multirate_defect_max"], rel=1e-9)
+    _same_shape_rows(full, part)
+    assert abs(a["diagnostics"]["max_c_final"] - b["diagnostics"]["max_c_final"]) < 1e-12

@@ -257,3 +257,34 @@ def test_output_solve_extrapolates_half_a_step(work, comm, monkeypatch):
     assert seen["predict"] is True and seen["dt"] == pytest.approx(0.5 * dt_old)
     assert np.array_equal(seen["start"], u)  # equilibrate extrapolates from here
     assert np.array_equal(cs.shell.u.x.array, u) and np.array_equal(cs.u_old, u_old) and cs._dt_old == dt_old
+
+
+@SECOND
+def test_multirate_solves_the_shell_every_kth_step(work, comm):
+    """coupling.shell_every = 3: the shell is solved at the first two steps (no slope yet), then
+    at every third; the steps between see u extrapolated in time, and the output solves stay
+    (the written u is the written c's equilibrium). Six steps: 3 solves fewer than k = 1. Measured
+    (380 cells, dt 0.05, t = 0.3, the pulse's fast start): largest solve-to-extrapolation distance
+    0.025 ℓ (max |u| 0.14 ℓ), final max c 1.0e-3 from k = 1 (k = 2: 0.018 ℓ, 1.6e-3)."""
+    _, _, base = work
+    every = {k: _summary(run_coupled(scenes.load("starfish", TINY + ["coupling.shell_rtol=1e-8",
+                                                                     f"coupling.shell_every={k}"]),
+                                     base / f"mr-{k}", comm=comm)) for k in (1, 3)}
+    one, three = every[1]["shell"], every[3]["shell"]
+    assert one["shell_solves"] - three["shell_solves"] == 3, (one["shell_solves"], three["shell_solves"])
+    assert "multirate_defect_max" not in one
+    u_max = max(np.loadtxt(base / "mr-1" / "shape.csv", delimiter=",", skiprows=1)[:, 6])
+    assert 0 < three["multirate_defect_max"] < 0.5 * u_max, (three["multirate_defect_max"], u_max)
+    dc = abs(every[3]["diagnostics"]["max_c_final"] - every[1]["diagnostics"]["max_c_final"])
+    assert 0 < dc < 3e-3, dc
+
+
+@SECOND
+def test_multirate_is_validated():
+    with pytest.raises(InputError, match=r"coupling.shell_every: .*0.*1"):
+        scenes.load("starfish", TINY + ["coupling.shell_every=0"])
+    with pytest.raises(InputError, match="coupling.shell_every: multirate steps"):
+        scenes.load("starfish", TINY + ["coupling.shell_every=2", "time.adaptive=true"])
+    from shellwave.coupling.splitting import CouplingOptions
+    with pytest.raises(InputError, match="coupling.shell_every: multirate steps"):
+        CouplingOptions(shell_every=2, adaptive_tol=1e-3)

@@ -304,6 +304,11 @@ class CouplingSection(Section):
                              doc="continuation steps of the initial equilibrium: the activation by the initial c (on "
                                  "the ground also the weight) is ramped up in this many shell solves; at a limit "
                                  "point overdamped steps take it the rest of the way")
+    shell_every: int = _spec(1, lo=1, hi=64,
+                             doc="multirate: the shell is solved at every k-th chemistry step; in between the "
+                                 "chemistry sees u extrapolated linearly in time from the last two solves "
+                                 "(summary.json \"shell\" multirate_defect_max: how far each solve landed from "
+                                 "that extrapolation, in ℓ); 1: every step")
     ground_jacobian: str = _spec("split", choices=("split", "kept"),
                                  doc="on the ground: 'split' chords keep the shell's Jacobian and refresh the "
                                      "contact and friction part at every iteration (re-factorised); 'kept' "
@@ -500,6 +505,9 @@ def from_dict(data: dict) -> Scene:
     if coupling is not None and coupling.wave_form == "conservative":
         if coupling.mode != "sensitive":
             raise InputError("coupling.wave_form: 'conservative' needs coupling.mode = 'sensitive'")
+    if coupling is not None and coupling.shell_every > 1 and tsec.adaptive:
+        raise InputError("coupling.shell_every: multirate steps (> 1) and time.adaptive exclude each other; "
+                         "set one of them")
     return Scene(name=name, description=str(data.get("description", "")),
                  mesh=mesh, chemistry=chem,
                  time=tsec, output=out,

@@ -25,6 +25,12 @@ gives the same numbers; the wall times in ``StepTimes`` are only reported). A fa
 shell or of the chemistry cuts the step (state restored, two half steps, at most ``max_cuts``
 levels) with a log line; beyond that the step fails with the solvers' reasons.
 
+Multirate (``shell_every`` = k > 1, scene coupling.shell_every): the shell is solved at every
+k-th step only, as one step of the span since its last solve; the steps between see u
+extrapolated linearly in time through the last two solves, and each solve's distance from that
+extrapolation is reported as the multirate error estimate (the wave's time scale, not the
+chemistry's stability, sets how far the geometry may be extrapolated: docs/performance.md).
+
 With ``adaptive_tol`` (scene: time.adaptive, time.tol) a step is taken as error-controlled
 substeps Δt/2^k (``CoupledShell._adaptive_step``, estimator timestepping.StepController).
 
@@ -80,11 +86,16 @@ class CouplingOptions:
     # "conservative": of the amounts per area, (1/J) ∂_t(J c_t) (telegraph) or (1/J) ∂_t(J c),
     # (1/J) ∂_t(J w) (FHN), so a moving surface does not drain or create them
     wave_form: str = "material"
+    # multirate: the shell solved at every k-th step, u extrapolated in time in between
+    shell_every: int = 1
 
     def __post_init__(self):
         for key in ("mode", "splitting", "wave_form", "refresh_its", "ground_chord_its", "max_cuts", "relax_steps",
-                    "shell_rtol"):  # the scene schema's choices and ranges
+                    "shell_rtol", "shell_every"):  # the scene schema's choices and ranges
             check_value(f"coupling.{key}", getattr(self, key))
+        if self.shell_every > 1 and self.adaptive_tol is not None:
+            raise InputError("coupling.shell_every: multirate steps (> 1) and time.adaptive exclude each other; "
+                             "set one of them")
         if self.wave_form == "conservative" and self.mode != "sensitive":
             raise InputError("coupling.wave_form: 'conservative' needs coupling.mode = 'sensitive' "
                              "(an insensitive run's chemistry does not see the surface move)")
@@ -144,6 +155,12 @@ class CoupledShell:
         # which attempts a shell solve makes (chord, fresh Jacobian, Newton, relaxation)
         self.ladder = ShellSolveLadder(self.shell, self.opt, self.stats, clock=lambda: self.t,
                                        newton_linesearch=newton_ls)
+        # multirate (shell_every = k > 1): the last two solves' geometry times t_a > t_b, u_a (u_b
+        # is u_old) and the chemistry steps since the last solve
+        self._mr = None
+        if self.opt.shell_every > 1:
+            self._mr = {"t_a": None, "t_b": None, "u_a": self.shell.u.x.array.copy(), "since": 0}
+            self.stats["multirate_defect_max"] = 0.0
         self.controller = None
         self.level = 0              # adaptive mode: the next substep is dt/2^level
         if self.opt.adaptive_tol is not None:
@@ -161,6 +178,8 @@ class CoupledShell:
              "h_chem": self._h_chem}
         if self.shell.u_prev is not None:
             s["u_prev"] = self.shell.u_prev.x.array.copy()
+        if self._mr is not None:
+            s["multirate"] = {**self._mr, "u_a": self._mr["u_a"].copy()}
         return s
 
     def restore(self, s: dict) -> None:
@@ -172,6 +191,9 @@ class CoupledShell:
         self._h_chem = s.get("h_chem")
         if self.shell.u_prev is not None and "u_prev" in s:
             self.shell.u_prev.x.array[:] = s["u_prev"]
+        if self._mr is not None and "multirate" in s:
+            m = s["multirate"]
+            self._mr = {"t_a": m["t_a"], "t_b": m["t_b"], "u_a": np.array(m["u_a"], copy=True), "since": int(m["since"])}
         self._geometry_changed()
 
     def _geometry_changed(self) -> None:
@@ -278,6 +300,10 @@ class CoupledShell:
             self._static_start()
         self.ladder.request_refresh()
         self.u_old[:] = self.shell.u.x.array
+        if self._mr is not None:
+            # the start's equilibrium is no point of the trajectory to extrapolate through (a slope
+            # over the first half step, taken k steps ahead, amplified the solve's error)
+            self._mr = {"t_a": None, "t_b": None, "u_a": self.shell.u.x.array.copy(), "since": 0}
         self._geometry_changed()
 
     def _static_start(self) -> None:
@@ -362,13 +388,79 @@ class CoupledShell:
                  "patch area %.4g, max penetration %.3g", k, du / self.length, st["normal_force"] / st["weight"],
                  st["patch_area"], st["max_penetration"])
 
-    def _moved(self) -> None:
-        """After a shell solve that the next chemistry step will see."""
+    def _moved(self, u_before: np.ndarray | None = None) -> None:
+        """After a change of u that the next chemistry step will see (``u_before``: the
+        geometry it saw last; default u_old, the state before this solve)."""
         self._geometry_changed()
         if self.opt.wave_form == "conservative":
-            self.chem.carry_with_area(self.u_old)  # u_old: the geometry before this solve
+            self.chem.carry_with_area(self.u_old if u_before is None else u_before)
+
+    def _extrapolated(self, t: float) -> np.ndarray:
+        """Multirate: u at time t, linear in time through the last two solves (constant after one)."""
+        m = self._mr
+        if m["t_b"] is None:  # (t_a is None too: before the first solve)
+            return m["u_a"].copy()
+        r = (t - m["t_a"]) / (m["t_a"] - m["t_b"])
+        return m["u_a"] + r * (m["u_a"] - self.u_old)
+
+    def _multirate_solve(self, t_g: float, c: np.ndarray) -> np.ndarray | None:
+        """The shell's equilibrium for ``c`` at time t_g as one step from the last solve (u_a at
+        t_a) over the span t_g − t_a: predictor the extrapolation, viscous increment η/span and,
+        on the ground, the friction slip ε scaled by span/Δt, so η and the creep velocity ε/Δt
+        stay the scene's (the step per pulse depends on those, not on the step: docs/results.md,
+        "Walking on the ground"). The first solve is a step from the start, as without
+        multirate. Returns the extrapolation it started from (None without two solves)."""
+        m, sh = self._mr, self.shell
+        slope = m["t_b"] is not None
+        guess = self._extrapolated(t_g) if slope else None
+        sh.u.x.array[:] = m["u_a"]
+        self._dt_old = m["t_a"] - m["t_b"] if slope else None
+        span = None if m["t_a"] is None else t_g - m["t_a"]
+        scaled = []  # (Constant, value to put back)
+        if sh.eta is not None and span is not None:
+            scaled.append((sh.eta, float(sh.eta.value)))
+            sh.eta.value = sh.opt.viscosity * self.dt / span
+        if sh.opt.ground is not None and span is not None:
+            scaled.append((sh.ground.eps, float(sh.ground.eps.value)))
+            sh.ground.eps.value = scaled[-1][1] * span / self.dt
+        try:
+            self.equilibrate(c, predict=slope, dt=span)
+        finally:
+            for const, value in scaled:
+                const.value = value
+        return guess
+
+    def _multirate_geometry(self, t_g: float, c: np.ndarray) -> None:
+        """The shell at the geometry time t_g of this chemistry step: solved at every k-th step
+        (and while there are not two solves to extrapolate through), else extrapolated. A
+        solve's distance from the extrapolation is the multirate error estimate (summary.json
+        "shell")."""
+        m, sh = self._mr, self.shell
+        u_seen = sh.u.x.array.copy()
+        if m["t_b"] is None or m["since"] + 1 >= self.opt.shell_every:
+            guess = self._multirate_solve(t_g, c)
+            if guess is not None:
+                d = self.mesh.comm.allreduce(float(np.abs(sh.u.x.array - guess).max(initial=0.0)), op=MPI.MAX)
+                self.stats["multirate_defect_max"] = max(self.stats["multirate_defect_max"], d / self.length)
+            self._mr = {"t_a": t_g, "t_b": m["t_a"], "u_a": sh.u.x.array.copy(), "since": 0}
+        else:
+            sh.u.x.array[:] = self._extrapolated(t_g)
+            m["since"] += 1
+        self._moved(u_seen)
 
     def _raw_step(self, dt: float) -> None:
+        if self._mr is not None:
+            t_g = self.t + 0.5 * dt if self._midpoint else self.t + dt
+            if self._midpoint:
+                self._multirate_geometry(t_g, self._midpoint_concentration(dt))
+            c_n = self.chem.c.x.array.copy()
+            t0 = time.perf_counter()
+            self.chem.step()
+            self.times.t["chemistry"] += time.perf_counter() - t0
+            self.c_old, self._h_chem = c_n, dt
+            if not self._midpoint:
+                self._multirate_geometry(t_g, self.chem.c.x.array)
+            return
         if self._midpoint:
             self.equilibrate(self._midpoint_concentration(dt), dt=dt)
             self._moved()
@@ -478,8 +570,8 @@ class CoupledShell:
 
         Only the midpoint (Strang) splitting needs an extra solve; the state is put back
         afterwards (the kept LU is the extra solve's, so the trajectory changes only within
-        the shell tolerance)."""
-        if not self._midpoint:
+        the shell tolerance). Multirate: also after a step whose u was extrapolated."""
+        if not self._midpoint and (self._mr is None or self._mr["since"] == 0):
             yield
             return
         keep = (self.shell.u.x.array.copy(), self.u_old.copy(),
@@ -492,9 +584,12 @@ class CoupledShell:
                 self.shell.u_prev.x.array[:] = keep[2]
             self._dt_old = keep[3]
         try:
-            # u is the equilibrium of the midpoint c, half a step behind: extrapolate by that half
-            self.equilibrate(self.chem.c.x.array, predict=self._dt_old is not None,
-                             dt=None if self._dt_old is None else 0.5 * self._dt_old)
+            if self._mr is not None:  # a step from the last solve, as the next solve would take
+                self._multirate_solve(self.t, self.chem.c.x.array)
+            else:
+                # u is the equilibrium of the midpoint c, half a step behind: extrapolate by that half
+                self.equilibrate(self.chem.c.x.array, predict=self._dt_old is not None,
+                                 dt=None if self._dt_old is None else 0.5 * self._dt_old)
         except SolverError as e:
             # the step itself converged; losing the run to its output would be worse
             put_back()

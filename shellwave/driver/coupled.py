@@ -90,6 +90,7 @@ def build_coupled(scene: Scene, surface) -> CoupledShell:
                                                 ground_chord_its=cp.ground_chord_its,
                                                 max_cuts=cp.max_cuts, shell_rtol=cp.shell_rtol,
                                                 relax_steps=cp.relax_steps, wave_form=cp.wave_form,
+                                                shell_every=cp.shell_every,
                                                 adaptive_tol=scene.time.tol if scene.time.adaptive else None),
                         shell_options=opts, bcs=bcs,
                         chem_kwargs=dict(degree=ch.degree, scheme=ch.scheme or None, petsc_options=chem_petsc))
