@@ -24,13 +24,7 @@ from mpi4py import MPI
 
 from shellwave.config import scenes
 from shellwave.driver.coupled import run_coupled
-
-
-def arrival(out):
-    """The peak's arrival time at every node (serial runs on one mesh: the same node order)."""
-    import h5py
-    with h5py.File(out / "arrival.h5") as f:
-        return f["arrival_peak"][...].ravel()
+from work_precision import arrival, plot
 
 
 def load(out):
@@ -108,33 +102,12 @@ def main():
             print(json.dumps(r))
         (base / "precision.json").write_text(json.dumps(rows, indent=1))
         if a.plot:
-            plot(rows[1:], a.plot, f"starfish, {res[0][-2]['mesh']['cells']} triangles, t ≤ {t_end:g} R/γ, "
-                 f"{comm.size} rank(s)")
-
-
-def plot(rows, path, title):
-    """Error against the loop's wall time, one line per chemistry dt through its shell_every:
-    the shape (curvature kymograph before the refocusing) and the chemistry (arrival times)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
-    panels = [("kymograph_err_early", "max |κ − κ_ref| R along the meridian, t ≤ 1.6 R/γ"),
-              ("arrival_err_median", "median |T − T_ref| γ/R of the peak's arrival")]
-    for ax, (key, label) in zip(axes, panels):
-        for dt in sorted({r["dt"] for r in rows if r["shell_rtol"] == 1e-3 and r["splitting"] == "strang"}):
-            rr = sorted((r for r in rows if r["dt"] == dt and r["shell_rtol"] == 1e-3 and r["splitting"] == "strang"
-                         and "adaptive" not in r["run"]), key=lambda r: r["shell_every"])
-            line, = ax.loglog([r["loop_s"] for r in rr], [r[key] for r in rr], "o-", label=f"Δt = {dt:g}")
-            for r in rr:
-                ax.annotate(f"k={r['shell_every']}", (r["loop_s"], r[key]), textcoords="offset points",
-                            xytext=(4, 4), fontsize=8, color=line.get_color())
-        ax.set_xlabel("wall time of the coupled loop (s)")
-        ax.set_ylabel(label, fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(title="chemistry step Δt; k: the shell\nsolved every k steps", fontsize=8, title_fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=150)
+            fixed = [r for r in rows[1:] if r["shell_rtol"] == 1e-3 and r["splitting"] == "strang"
+                     and "adaptive" not in r["run"]]
+            plot(fixed, a.plot, f"starfish, {res[0][-2]['mesh']['cells']} triangles, t ≤ {t_end:g} R/γ, "
+                 f"{comm.size} rank(s)",
+                 [("kymograph_err_early", "max |κ − κ_ref| R along the meridian, t ≤ 1.6 R/γ"),
+                  ("arrival_err_median", "median |T − T_ref| γ/R of the peak's arrival")])
 
 
 if __name__ == "__main__":
