@@ -16,6 +16,7 @@ docs/performance.md, "Multirate steps".
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,8 @@ def main():
     rows = []
     for name, dt, every, s, T in res:
         lo, lr = s["locomotion"], ref[3]["locomotion"]
+        if len(lo["firing_times"]) < 2:  # (Δt = 2: the origin had not fired again by t_end)
+            lo = {**lo, "displacement_per_pulse_over_length": [math.nan], "firing_times": [0.0, math.nan]}
         dT = np.abs(T - ref[4])
         dT = dT[np.isfinite(dT)]
         rows.append({"run": name, "dt": dt, "shell_every": every, "loop_s": s["wall_time"]["loop"],
