@@ -248,6 +248,7 @@ def test_a_run_summary_carries_the_resolution_warning(starfish_run):
     assert (len(s["warnings"]) == 1) == (2.3548 * sigma / h < 3) and all("not resolved" in w for w in s["warnings"])
 
 
+@pytest.mark.parallel
 def test_multirate_resume_equals_uninterrupted(work, comm):
     """coupling.shell_every = 2, interrupted after step 4 (between two solves: the step since
     the last solve, its time and u are in the checkpoint): the resumed run solves at step 5

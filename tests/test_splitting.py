@@ -259,6 +259,7 @@ def test_output_solve_extrapolates_half_a_step(work, comm, monkeypatch):
     assert np.array_equal(cs.shell.u.x.array, u) and np.array_equal(cs.u_old, u_old) and cs._dt_old == dt_old
 
 
+@pytest.mark.parallel
 @SECOND
 def test_multirate_solves_the_shell_every_kth_step(work, comm):
     """coupling.shell_every = 3: the shell is solved at the first two steps (no slope yet), then
