@@ -125,7 +125,7 @@ def check_params(kind: str, size: float, order: int, geometry: dict) -> dict[str
     lo, hi = size_range(kind, p)
     h = float(size)
     if not lo <= h <= hi:
-        # equilateral triangles of side size; h * h would overflow for a huge h, so tiny h only
+        # equilateral triangles of side size (for a tiny h, h * h underflows to 0)
         cells = area(kind, p) / (0.433 * h * h) if h > 1e-150 else math.inf
         what = (f"too small for this {kind}: about {cells:.2g} triangles (at most {MAX_TRIANGLES:.0e})" if h < lo
                 else f"too large for this {kind}: about {cells:.2g} triangles (at least {MIN_TRIANGLES})")

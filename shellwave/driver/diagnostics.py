@@ -97,8 +97,9 @@ def gather_nodal(V: fem.FunctionSpace, *arrays: np.ndarray) -> tuple[np.ndarray,
     return (Xg, *out)
 
 
-# cells of h_max across the pulse or front from which its speed on the rigid surface is within
-# 2 % of the mesh-converged speed, by (model, degree of c): docs/performance.md, "Resolution"
+# the fewest cells of h_max across the pulse or front, by (model, degree of c), that keep its speed
+# on the rigid surface within 2 % of the mesh-converged one (calibrated: docs/performance.md,
+# "Resolution")
 MIN_CELLS = {("telegraph", 1): 2.0, ("telegraph", 2): 1.0, ("fhn", 1): 2.5, ("fhn", 2): 0.65}
 
 

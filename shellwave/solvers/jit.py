@@ -28,13 +28,12 @@ __all__ = ["JIT", "jit_flags", "compile_forms", "cached"]
 
 log = logging.getLogger("shellwave")
 
-# -O1: compiles the shell's forms faster than -O2 and assembles them as fast (docs/performance.md,
-# "Cold start"); -march=x86-64-v3 (AVX2 + FMA) only where this CPU has those instructions. The
-# flags are part of the JIT cache's key, so a cache shared with an older CPU cannot hand it AVX2
-# code (-march=native could). With gcc, two passes that take most of its time on FFCx's long
-# straight-line kernels are cut short (RTL combine to pairs of instructions, no dead-store
-# elimination): faster compiles, the same arithmetic. SHELLWAVE_JIT_OPT (e.g. "-O0", what
-# `make test` uses on its coarse meshes) replaces the choice.
+# -O1 and, with gcc, RTL combine limited to pairs and no dead-store elimination: on FFCx's long
+# straight-line kernels those passes cost compile time out of proportion and change no arithmetic
+# (the choice and its figures: docs/performance.md, "Cold start"). -march=x86-64-v3 (AVX2 + FMA)
+# only where this CPU has those instructions: the flags are part of the JIT cache's key, so a
+# cache shared with an older CPU cannot hand it AVX2 code (-march=native could).
+# SHELLWAVE_JIT_OPT (e.g. "-O0", what `make test` uses on its coarse meshes) replaces the choice.
 _V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
 
 
