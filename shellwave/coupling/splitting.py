@@ -28,8 +28,8 @@ levels) with a log line; beyond that the step fails with the solvers' reasons.
 Multirate (``shell_every`` = k > 1, scene coupling.shell_every): the shell is solved at every
 k-th step only, as one step of the span since its last solve; the steps between see u
 extrapolated linearly in time through the last two solves, and each solve's distance from that
-extrapolation is reported as the multirate error estimate (the wave's time scale, not the
-chemistry's stability, sets how far the geometry may be extrapolated: docs/performance.md).
+extrapolation is reported as the multirate error estimate. It suits runs whose Δt the chemistry
+sets rather than the pace of the shape (docs/performance.md, "Multirate steps").
 
 With ``adaptive_tol`` (scene: time.adaptive, time.tol) a step is taken as error-controlled
 substeps Δt/2^k (``CoupledShell._adaptive_step``, estimator timestepping.StepController).
@@ -301,8 +301,8 @@ class CoupledShell:
         self.ladder.request_refresh()
         self.u_old[:] = self.shell.u.x.array
         if self._mr is not None:
-            # the start's equilibrium is no point of the trajectory to extrapolate through (a slope
-            # over the first half step, taken k steps ahead, amplified the solve's error)
+            # the start's equilibrium is c⁰'s, at no step's geometry time: the extrapolation begins
+            # with the first two solves of the loop
             self._mr = {"t_a": None, "t_b": None, "u_a": self.shell.u.x.array.copy(), "since": 0}
         self._geometry_changed()
 
@@ -403,31 +403,40 @@ class CoupledShell:
         r = (t - m["t_a"]) / (m["t_a"] - m["t_b"])
         return m["u_a"] + r * (m["u_a"] - self.u_old)
 
+    @contextmanager
+    def _as_one_step(self, span: float, friction: bool = False):
+        """Inside: the shell's per-step terms are those of one step of length ``span``: the
+        viscous increment η/span (the scene's viscosity is η/Δt at its Δt) and, with
+        ``friction``, the slip ε × span/Δt, so η and the creep velocity ε/Δt stay the scene's
+        (docs/model.md §1.5: a longer span is then the same overdamped dynamics, coarser)."""
+        sh, keep = self.shell, []  # (Constant, value to put back)
+        if sh.eta is not None:
+            keep.append((sh.eta, float(sh.eta.value)))
+            sh.eta.value = sh.opt.viscosity * self.dt / span
+        if friction and sh.opt.ground is not None:
+            keep.append((sh.ground.eps, float(sh.ground.eps.value)))
+            sh.ground.eps.value = keep[-1][1] * span / self.dt
+        try:
+            yield
+        finally:
+            for const, value in reversed(keep):
+                const.value = value
+
     def _multirate_solve(self, t_g: float, c: np.ndarray) -> np.ndarray | None:
         """The shell's equilibrium for ``c`` at time t_g as one step from the last solve (u_a at
-        t_a) over the span t_g − t_a: predictor the extrapolation, viscous increment η/span and,
-        on the ground, the friction slip ε scaled by span/Δt, so η and the creep velocity ε/Δt
-        stay the scene's (the step per pulse depends on those, not on the step: docs/results.md,
-        "Walking on the ground"). The first solve is a step from the start, as without
-        multirate. Returns the extrapolation it started from (None without two solves)."""
+        t_a) over the span t_g − t_a (``_as_one_step``), from the extrapolation. The first solve
+        is a step from the start, as without multirate. Returns the extrapolation it started
+        from (None without two solves)."""
         m, sh = self._mr, self.shell
         slope = m["t_b"] is not None
         guess = self._extrapolated(t_g) if slope else None
         sh.u.x.array[:] = m["u_a"]
         self._dt_old = m["t_a"] - m["t_b"] if slope else None
-        span = None if m["t_a"] is None else t_g - m["t_a"]
-        scaled = []  # (Constant, value to put back)
-        if sh.eta is not None and span is not None:
-            scaled.append((sh.eta, float(sh.eta.value)))
-            sh.eta.value = sh.opt.viscosity * self.dt / span
-        if sh.opt.ground is not None and span is not None:
-            scaled.append((sh.ground.eps, float(sh.ground.eps.value)))
-            sh.ground.eps.value = scaled[-1][1] * span / self.dt
-        try:
-            self.equilibrate(c, predict=slope, dt=span)
-        finally:
-            for const, value in scaled:
-                const.value = value
+        if m["t_a"] is None:
+            self.equilibrate(c, predict=False)
+        else:
+            with self._as_one_step(t_g - m["t_a"], friction=True):
+                self.equilibrate(c, predict=slope, dt=t_g - m["t_a"])
         return guess
 
     def _multirate_geometry(self, t_g: float, c: np.ndarray) -> None:
@@ -436,7 +445,8 @@ class CoupledShell:
         solve's distance from the extrapolation is the multirate error estimate (summary.json
         "shell")."""
         m, sh = self._mr, self.shell
-        u_seen = sh.u.x.array.copy()
+        # the geometry the chemistry saw last, for the conservative form's carry
+        u_seen = sh.u.x.array.copy() if self.opt.wave_form == "conservative" else None
         if m["t_b"] is None or m["since"] + 1 >= self.opt.shell_every:
             guess = self._multirate_solve(t_g, c)
             if guess is not None:
@@ -448,27 +458,26 @@ class CoupledShell:
             m["since"] += 1
         self._moved(u_seen)
 
+    def _chemistry_step(self, dt: float) -> None:
+        c_n = self.chem.c.x.array.copy()
+        t0 = time.perf_counter()
+        self.chem.step()
+        self.times.t["chemistry"] += time.perf_counter() - t0
+        self.c_old, self._h_chem = c_n, dt
+
     def _raw_step(self, dt: float) -> None:
         if self._mr is not None:
             t_g = self.t + 0.5 * dt if self._midpoint else self.t + dt
             if self._midpoint:
                 self._multirate_geometry(t_g, self._midpoint_concentration(dt))
-            c_n = self.chem.c.x.array.copy()
-            t0 = time.perf_counter()
-            self.chem.step()
-            self.times.t["chemistry"] += time.perf_counter() - t0
-            self.c_old, self._h_chem = c_n, dt
+            self._chemistry_step(dt)
             if not self._midpoint:
                 self._multirate_geometry(t_g, self.chem.c.x.array)
             return
         if self._midpoint:
             self.equilibrate(self._midpoint_concentration(dt), dt=dt)
             self._moved()
-        c_n = self.chem.c.x.array.copy()
-        t0 = time.perf_counter()
-        self.chem.step()
-        self.times.t["chemistry"] += time.perf_counter() - t0
-        self.c_old, self._h_chem = c_n, dt
+        self._chemistry_step(dt)
         if not self._midpoint:  # lie / insensitive: the geometry follows c^{n+1}
             self.equilibrate(self.chem.c.x.array, dt=dt)
             self._moved()
@@ -545,24 +554,18 @@ class CoupledShell:
         snap = self.snapshot()
         if self.chem.scheme != "leapfrog":
             self.chem.set_dt(dt)
-        eta = self.shell.eta
-        if eta is not None:  # the scene's viscosity is η/Δt at its Δt: a cut step is stiffer
-            eta0 = self.shell.opt.viscosity
-            eta.value = eta0 * self.dt / dt
-        try:
-            self._raw_step(dt)
-        except SolverError as e:
-            self.restore(snap)
-            if level >= self.opt.max_cuts or self.chem.scheme == "leapfrog":
-                raise SolverError(f"step at t={snap['chem']['t']:.6g} failed after {level} step cuts "
-                                  f"(dt={dt:.3g}): {e}") from None
-            self.stats["step_cuts"] += 1
-            log.info("step cut: t=%.6g dt=%.3g -> %.3g (%s)", snap["chem"]["t"], dt, dt / 2, e)
-            self._step(dt / 2, level + 1)
-            self._step(dt / 2, level + 1)
-        finally:
-            if eta is not None:
-                eta.value = eta0
+        with self._as_one_step(dt):  # a cut step is stiffer (η/Δt at the cut Δt)
+            try:
+                self._raw_step(dt)
+            except SolverError as e:
+                self.restore(snap)
+                if level >= self.opt.max_cuts or self.chem.scheme == "leapfrog":
+                    raise SolverError(f"step at t={snap['chem']['t']:.6g} failed after {level} step cuts "
+                                      f"(dt={dt:.3g}): {e}") from None
+                self.stats["step_cuts"] += 1
+                log.info("step cut: t=%.6g dt=%.3g -> %.3g (%s)", snap["chem"]["t"], dt, dt / 2, e)
+                self._step(dt / 2, level + 1)
+                self._step(dt / 2, level + 1)
 
     @contextmanager
     def synced(self):
